@@ -1,0 +1,1 @@
+"""Baseline local models trained on the same data: GNM and ViKiNG."""

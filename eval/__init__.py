@@ -1,0 +1,1 @@
+"""Offline metrics, closed-loop scenarios, sweeps, result store, reports and recordings."""

@@ -1,0 +1,1 @@
+"""Camera geometry, LSS lift and BEV pooling."""

@@ -1,0 +1,1 @@
+"""Trackers that turn paths into velocity commands."""

@@ -1,0 +1,1 @@
+"""Dataset formats, readers, writers, sample index and labels."""

@@ -1,0 +1,28 @@
+"""SE(2) helpers shared by data labelling, selectors, trackers and evaluation."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def world_to_robot(xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Express world points (..., 2) in the frame of a robot at pose (x, y, yaw)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    d = np.asarray(xy, dtype=np.float64) - pose[:2]
+    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+
+
+def robot_to_world(xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Inverse of world_to_robot."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    p = np.asarray(xy, dtype=np.float64)
+    return np.stack([pose[0] + c * p[..., 0] - s * p[..., 1], pose[1] + s * p[..., 0] + c * p[..., 1]], axis=-1)
+
+
+def path_length(xy: np.ndarray) -> float:
+    xy = np.asarray(xy, dtype=np.float64)
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=-1).sum()) if len(xy) > 1 else 0.0

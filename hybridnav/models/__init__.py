@@ -1,0 +1,1 @@
+"""Learned models: backbone, LBPM, GBPM, VIB."""

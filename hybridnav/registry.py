@@ -1,0 +1,79 @@
+"""Build components by name, timm-style: `create("tracker", "mpc", horizon=20)`.
+
+Two ways in, one lookup: `@register(kind, name)` in-process, and Python entry points in the group
+`hybridnav.<kind>s` (built-ins use these too), so an outside package adds a component by
+declaring an entry point, with no change here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from importlib.metadata import entry_points
+from typing import Any, TypeVar
+
+from hybridnav.errors import HybridnavError
+
+KINDS: dict[str, str] = {
+    "world": "hybridnav.worlds",
+    "dataset": "hybridnav.datasets",
+    "local_model": "hybridnav.local_models",
+    "global_model": "hybridnav.global_models",
+    "global_planner": "hybridnav.global_planners",
+    "selector": "hybridnav.selectors",
+    "tracker": "hybridnav.trackers",
+}
+
+F = TypeVar("F", bound=Callable[..., Any])
+_registered: dict[str, dict[str, Callable[..., Any]]] = {kind: {} for kind in KINDS}
+
+
+def _check_kind(kind: str) -> None:
+    if kind not in KINDS:
+        raise HybridnavError(f"unknown component kind '{kind}'; kinds are: {', '.join(KINDS)}")
+
+
+def register(kind: str, name: str) -> Callable[[F], F]:
+    """Decorator: make `factory` buildable as `create(kind, name, ...)` in this process."""
+    _check_kind(kind)
+
+    def deco(factory: F) -> F:
+        _registered[kind][name] = factory
+        return factory
+
+    return deco
+
+
+def _entry_points(kind: str) -> dict[str, Any]:
+    return {ep.name: ep for ep in entry_points(group=KINDS[kind])}
+
+
+def names(kind: str) -> list[str]:
+    """Every name buildable for `kind`, in-process and from entry points."""
+    _check_kind(kind)
+    return sorted(set(_registered[kind]) | set(_entry_points(kind)))
+
+
+def get(kind: str, name: str) -> Callable[..., Any]:
+    """The factory behind a name; unknown names fail listing the known ones."""
+    _check_kind(kind)
+    if name in _registered[kind]:
+        return _registered[kind][name]
+    eps = _entry_points(kind)
+    if name not in eps:
+        known = ", ".join(names(kind)) or "none"
+        raise HybridnavError(f"unknown {kind} '{name}'; registered {kind} names: {known}")
+    try:
+        factory = eps[name].load()
+    except ImportError as exc:
+        raise HybridnavError(f"{kind} '{name}' (entry point {eps[name].value}) failed to import: {exc}") from exc
+    _registered[kind][name] = factory
+    return factory
+
+
+def create(kind: str, name: str, **params: Any) -> Any:
+    """Build a component; parameters are checked against the factory's signature first."""
+    from hybridnav.config import check_params
+
+    factory = get(kind, name)
+    check_params(factory, params, where=f"{kind} '{name}'")
+    return factory(**params)

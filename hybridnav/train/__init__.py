@@ -1,0 +1,1 @@
+"""Trainer and checkpoints shared by every learned model."""

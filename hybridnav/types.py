@@ -1,0 +1,185 @@
+"""Plain data exchanged between component kinds.
+
+Frames: the world frame is local ENU (x east, y north, metres). The robot frame is x forward,
+y left. The camera frame is OpenCV's (x right, y down, z forward). Poses are (x, y, yaw).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+EARTH_RADIUS_M = 6_378_137.0
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole intrinsics plus the camera's pose on the robot, which the BEV lift needs."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    # 4x4 transform taking points from the camera frame to the robot frame.
+    cam_to_robot: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    def intrinsics(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def resized(self, width: int, height: int) -> CameraModel:
+        """The same camera seen at another image size (what a model input resize implies)."""
+        sx, sy = width / self.width, height / self.height
+        return CameraModel(width, height, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy, self.cam_to_robot)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy,
+            "cx": self.cx, "cy": self.cy, "cam_to_robot": np.asarray(self.cam_to_robot).tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> CameraModel:
+        return cls(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]), float(d["cx"]),
+                   float(d["cy"]), np.asarray(d["cam_to_robot"], dtype=np.float64))
+
+
+@dataclass(frozen=True)
+class GeoReference:
+    """Local tangent-plane link between ENU metres and WGS84 lat/lon (accurate to cm over km)."""
+
+    lat0: float
+    lon0: float
+
+    def to_latlon(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, dtype=np.float64)
+        lat = self.lat0 + np.degrees(xy[..., 1] / EARTH_RADIUS_M)
+        lon = self.lon0 + np.degrees(xy[..., 0] / (EARTH_RADIUS_M * math.cos(math.radians(self.lat0))))
+        return np.stack([lat, lon], axis=-1)
+
+    def to_enu(self, latlon: np.ndarray) -> np.ndarray:
+        latlon = np.asarray(latlon, dtype=np.float64)
+        y = np.radians(latlon[..., 0] - self.lat0) * EARTH_RADIUS_M
+        x = np.radians(latlon[..., 1] - self.lon0) * EARTH_RADIUS_M * math.cos(math.radians(self.lat0))
+        return np.stack([x, y], axis=-1)
+
+
+@dataclass
+class RasterMap:
+    """A north-up raster over the world: row 0 is the northern edge, column 0 the western edge.
+
+    `data` is (H, W) or (H, W, C). Pixel (r, c) covers x in [x_min + c·res, x_min + (c+1)·res)
+    and y in (y_max − (r+1)·res, y_max − r·res].
+    """
+
+    data: np.ndarray
+    resolution: float
+    x_min: float
+    y_max: float
+    georef: GeoReference | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.data.shape[0], self.data.shape[1]
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) in metres."""
+        h, w = self.shape
+        return self.x_min, self.x_min + w * self.resolution, self.y_max - h * self.resolution, self.y_max
+
+    def world_to_pixel(self, xy: np.ndarray) -> np.ndarray:
+        """Continuous (row, col) coordinates of world points; floor them for the cell index."""
+        xy = np.asarray(xy, dtype=np.float64)
+        col = (xy[..., 0] - self.x_min) / self.resolution
+        row = (self.y_max - xy[..., 1]) / self.resolution
+        return np.stack([row, col], axis=-1)
+
+    def pixel_to_world(self, rc: np.ndarray) -> np.ndarray:
+        """World coordinates of pixel centres for integer (row, col)."""
+        rc = np.asarray(rc, dtype=np.float64)
+        x = self.x_min + (rc[..., 1] + 0.5) * self.resolution
+        y = self.y_max - (rc[..., 0] + 0.5) * self.resolution
+        return np.stack([x, y], axis=-1)
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        rc = self.world_to_pixel(xy)
+        h, w = self.shape
+        return (rc[..., 0] >= 0) & (rc[..., 0] < h) & (rc[..., 1] >= 0) & (rc[..., 1] < w)
+
+    def sample(self, xy: np.ndarray, outside: float = np.nan) -> np.ndarray:
+        """Nearest-cell values at world points, vectorised; points off the map get `outside`."""
+        rc = np.floor(self.world_to_pixel(xy)).astype(np.int64)
+        h, w = self.shape
+        inside = (rc[..., 0] >= 0) & (rc[..., 0] < h) & (rc[..., 1] >= 0) & (rc[..., 1] < w)
+        r = np.clip(rc[..., 0], 0, h - 1)
+        c = np.clip(rc[..., 1], 0, w - 1)
+        values = self.data[r, c].astype(np.float64)
+        mask = inside if values.ndim == inside.ndim else inside[..., None]
+        return np.where(mask, values, outside)
+
+    def with_data(self, data: np.ndarray) -> RasterMap:
+        """Same georeferenced grid, new values (e.g. a probability map from an overhead image)."""
+        return RasterMap(data, self.resolution, self.x_min, self.y_max, self.georef)
+
+
+@dataclass
+class Observation:
+    """What the robot senses at one instant."""
+
+    rgb: np.ndarray  # (H, W, 3) uint8
+    pose: np.ndarray  # (3,) odometry x, y, yaw in the world frame
+    gnss: np.ndarray  # (2,) lat, lon (may be noisy)
+    time: float
+    depth: np.ndarray | None = None  # (H, W) float32 metres, for training supervision only
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))  # measured (v, omega)
+
+
+@dataclass(frozen=True)
+class Command:
+    """Velocity command for a unicycle-like base."""
+
+    v: float
+    omega: float
+
+
+@dataclass
+class Candidates:
+    """K proposals from a local model, all in the robot frame at decision time.
+
+    waypoints: (K, H, 4) as (x, y, cos, sin) in metres; distance: (K,) temporal distance in
+    steps; gnss_offset: (K, 2) predicted goal offset in metres (robot frame).
+    """
+
+    waypoints: np.ndarray
+    distance: np.ndarray
+    gnss_offset: np.ndarray
+    extras: dict[str, np.ndarray] = field(default_factory=dict)  # e.g. "bev" features for recording
+
+    def __len__(self) -> int:
+        return int(self.waypoints.shape[0])
+
+
+@dataclass
+class Route:
+    """A global plan in world coordinates, or the reason there is none."""
+
+    waypoints: np.ndarray  # (N, 2); empty when not found
+    found: bool
+    reason: str = ""
+    cost: float = float("nan")
+    planning_time: float = 0.0
+
+    @classmethod
+    def none(cls, reason: str, planning_time: float = 0.0) -> Route:
+        return cls(np.zeros((0, 2)), False, reason, float("nan"), planning_time)
+
+    @property
+    def length(self) -> float:
+        if len(self.waypoints) < 2:
+            return 0.0
+        return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())

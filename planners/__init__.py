@@ -1,0 +1,1 @@
+"""Cost maps, global planners (OMPL and grid reference) and candidate selectors."""
