@@ -31,7 +31,8 @@ class World(ABC):
         """Start an episode. options may hold "start": (x, y, yaw) in the world frame."""
 
     @abstractmethod
-    def step(self, command: Command) -> tuple[Observation, dict[str, Any]]: ...
+    def step(self, command: Command, render: bool = True) -> tuple[Observation, dict[str, Any]]:
+        """Advance dt. render=False skips the camera (rendering dominates cost); obs.rgb is then the last frame."""
 
     @abstractmethod
     def overhead_map(self) -> RasterMap:
@@ -71,9 +72,11 @@ class Dataset(ABC):
 class LocalModel(ABC):
     """A learned local planner. Concrete classes are also torch.nn.Modules.
 
-    Batches are dicts of tensors: "context" (B, P, 3, H, W) and "current"/"goal" (B, 3, H, W) as
-    float in [0, 1]; labels "distance" (B,), "waypoints" (B, H, 4), "gnss_offset" (B, 2),
-    "action_mask" (B,), optional "depth" (B, H, W) for the current frame.
+    Batches are dicts of tensors. Neighbouring samples share frames, so images come once in
+    "frames" (N, 3, H, W) float in [0, 1], referenced by "context_idx" (B, P), "current_idx" (B,)
+    and "goal_idx" (B,); per-frame encoders encode each distinct frame once. Labels: "distance"
+    (B,) steps, "waypoints" (B, H, 4) metres in the robot frame, "gnss_offset" (B, 2) metres,
+    "action_mask" (B,), "negative" (B,); optional "depth" (N, H, W) metres (NaN where unknown).
     """
 
     context_size: int
