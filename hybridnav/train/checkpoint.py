@@ -1,0 +1,245 @@
+"""Checkpoints that load without executing code and survive a kill at any moment.
+
+Layout of a training output directory:
+
+    OUT/latest.json            pointer {"checkpoint": "epoch_0003", ...}, replaced atomically
+    OUT/epoch_0003/model.safetensors
+    OUT/epoch_0003/config.json   kind, registry name, constructor kwargs, weights sha256
+    OUT/epoch_0003/optimizer.pt  optimizer state (torch.load(weights_only=True))
+    OUT/epoch_0003/trainer.json  epoch, history, hyper-parameters
+
+A checkpoint directory is written whole under a temporary name and renamed into place, then the
+pointer is swapped with os.replace, and only then is the previous checkpoint removed. So at every
+instant the pointer names a complete checkpoint, which is what makes resume safe.
+
+Models are rebuilt from config.json through the registry (`create(kind, name, **config)`), never by
+unpickling, so a checkpoint from an untrusted source cannot run code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from hybridnav.errors import HybridnavError
+from hybridnav.registry import KINDS, create
+
+FORMAT = "hybridnav-checkpoint/1"
+POINTER = "latest.json"
+WEIGHTS = "model.safetensors"
+CONFIG = "config.json"
+OPTIMIZER = "optimizer.pt"
+TRAINER = "trainer.json"
+
+# Trainable networks that are not registry components themselves: the registry's "gbpm" global model
+# wraps this network for inference. Fixed allow-list, so a checkpoint can only name code we ship.
+NETWORKS: dict[str, str] = {"gbpm": "hybridnav.models.gbpm:GBPM"}
+
+
+@dataclass
+class TrainingState:
+    """What resume needs besides the weights."""
+
+    checkpoint_dir: Path
+    optimizer: dict[str, Any] | None
+    trainer: dict[str, Any]
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def _write_json_atomic(path: Path, payload: dict[str, Any]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", encoding="utf-8") as fh:
+        json.dump(payload, fh, indent=2, sort_keys=True)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _read_json(path: Path, fix: str) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise HybridnavError(f"{path}: file missing; {fix}") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise HybridnavError(f"{path}: not valid JSON ({exc.__class__.__name__}); the checkpoint is corrupt, {fix}") from exc
+    if not isinstance(data, dict):
+        raise HybridnavError(f"{path}: expected a JSON object; the checkpoint is corrupt, {fix}")
+    return data
+
+
+def _state_dict(model: nn.Module) -> dict[str, torch.Tensor]:
+    # safetensors refuses shared or non-contiguous storage; clone keeps each tensor standalone.
+    return {k: v.detach().to("cpu").contiguous().clone() for k, v in model.state_dict().items()}
+
+
+def save_checkpoint(out_dir: str | Path, model: nn.Module, model_name: str, kind: str = "local_model", *,
+                    optimizer: torch.optim.Optimizer | None = None, trainer: dict[str, Any] | None = None,
+                    tag: str = "final") -> Path:
+    """Write model (+ optimizer and trainer state) as OUT/<tag>/ and point latest.json at it.
+
+    kind is a registry kind ("local_model", ...) or "network" for entries of NETWORKS. Returns the
+    checkpoint directory. OUT keeps one checkpoint: the others are removed once the pointer has moved.
+    """
+    if kind != "network" and kind not in KINDS:
+        raise HybridnavError(f"save_checkpoint: unknown kind '{kind}'; use one of {', '.join(KINDS)} or 'network'")
+    if kind == "network" and model_name not in NETWORKS:
+        raise HybridnavError(f"save_checkpoint: network '{model_name}' is not in NETWORKS ({', '.join(NETWORKS)})")
+    config_fn = getattr(model, "config", None)
+    if not callable(config_fn):
+        raise HybridnavError(f"save_checkpoint: {type(model).__name__} has no config() returning its constructor kwargs")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = tag
+    for k in range(1, 1000):  # never overwrite a directory the pointer may still name
+        if not (out / name).exists():
+            break
+        name = f"{tag}.{k}"
+    final = out / name
+    tmp = out / f".{name}.tmp"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    save_file(_state_dict(model), str(tmp / WEIGHTS))
+    meta = {
+        "format": FORMAT, "kind": kind, "name": model_name, "config": config_fn(),
+        "weights_sha256": _sha256(tmp / WEIGHTS),
+    }
+    try:
+        (tmp / CONFIG).write_text(json.dumps(meta, indent=2, sort_keys=True), encoding="utf-8")
+    except TypeError as exc:
+        raise HybridnavError(f"save_checkpoint: {model_name}.config() is not JSON-serialisable ({exc})") from exc
+    if optimizer is not None:
+        torch.save(optimizer.state_dict(), tmp / OPTIMIZER)
+    if trainer is not None:
+        (tmp / TRAINER).write_text(json.dumps(trainer, indent=2, sort_keys=True), encoding="utf-8")
+    for f in tmp.iterdir():
+        with f.open("rb") as fh:
+            os.fsync(fh.fileno())
+    os.replace(tmp, final)
+    _write_json_atomic(out / POINTER, {"checkpoint": name, "kind": kind, "name": model_name,
+                                       "epoch": (trainer or {}).get("epoch")})
+    for child in out.iterdir():  # the previous checkpoint, and leftovers of a run killed mid-write
+        if child.is_dir() and child.name != name and ((child / CONFIG).is_file() or child.name.endswith(".tmp")):
+            shutil.rmtree(child)
+    return final
+
+
+def _pointer_target(out: Path) -> str | None:
+    pointer = out / POINTER
+    if not pointer.is_file():
+        return None
+    return _read_json(pointer, f"delete {pointer} and retrain").get("checkpoint")
+
+
+def resolve(path: str | Path) -> Path:
+    """A training output dir (via latest.json) or a checkpoint dir itself → the checkpoint dir."""
+    path = Path(path)
+    if (path / CONFIG).is_file():
+        return path
+    if (path / POINTER).is_file():
+        target = _pointer_target(path)
+        ckpt = path / str(target)
+        if not target or not (ckpt / CONFIG).is_file():
+            raise HybridnavError(f"{path / POINTER}: points at '{target}', which is not a complete checkpoint; "
+                                 f"delete {path / POINTER} and retrain with `hybridnav train MODEL --out {path}`")
+        return ckpt
+    raise HybridnavError(f"{path}: no checkpoint here (neither {POINTER} nor {CONFIG}); "
+                         f"train one with `hybridnav train MODEL --data DIR --out {path}`")
+
+
+def has_checkpoint(out_dir: str | Path) -> bool:
+    return (Path(out_dir) / POINTER).is_file()
+
+
+def read_config(path: str | Path) -> dict[str, Any]:
+    """config.json of the checkpoint at `path` (kind, name, config, weights_sha256), validated."""
+    ckpt = resolve(path)
+    meta = _read_json(ckpt / CONFIG, f"retrain into a fresh --out directory")
+    for key, tp in (("format", str), ("kind", str), ("name", str), ("config", dict), ("weights_sha256", str)):
+        if not isinstance(meta.get(key), tp):
+            raise HybridnavError(f"{ckpt / CONFIG}: key '{key}' missing or not a {tp.__name__}; "
+                                 f"the checkpoint is corrupt, retrain into a fresh --out directory")
+    if meta["format"] != FORMAT:
+        raise HybridnavError(f"{ckpt / CONFIG}: key 'format' is '{meta['format']}', expected '{FORMAT}'; "
+                             f"retrain with this version of hybridnav")
+    return meta
+
+
+def build_model(kind: str, name: str, config: dict[str, Any]) -> nn.Module:
+    """Construct a fresh model the way a checkpoint's config.json describes it."""
+    if kind == "network":
+        if name not in NETWORKS:
+            raise HybridnavError(f"network '{name}' is not a known trainable network; known: {', '.join(NETWORKS)}")
+        module_name, cls_name = NETWORKS[name].split(":")
+        cls = getattr(importlib.import_module(module_name), cls_name)
+        return cls(**config)
+    return create(kind, name, **config)
+
+
+def load_weights(model: nn.Module, path: str | Path) -> Path:
+    """Load the checkpoint's safetensors into an existing model, checking integrity first."""
+    ckpt = resolve(path)
+    meta = read_config(ckpt)
+    weights = ckpt / WEIGHTS
+    fix = "retrain into a fresh --out directory or restore the file"
+    if not weights.is_file():
+        raise HybridnavError(f"{weights}: weights file missing; {fix}")
+    if _sha256(weights) != meta["weights_sha256"]:
+        raise HybridnavError(f"{weights}: checksum does not match {ckpt / CONFIG}[weights_sha256] "
+                             f"(truncated or corrupt); {fix}")
+    try:
+        state = load_file(str(weights))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise HybridnavError(f"{weights}: not a readable safetensors file ({exc}); {fix}") from exc
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()
+        detail = " ".join(line.strip() for line in first[:3])
+        raise HybridnavError(f"{weights}: weights do not fit {type(model).__name__}({meta['config']}): {detail}; "
+                             f"the checkpoint belongs to another model version, retrain it") from exc
+    return ckpt
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu") -> nn.Module:
+    """Rebuild a model from a checkpoint (or training output dir) in eval mode on `device`."""
+    meta = read_config(path)
+    try:
+        model = build_model(meta["kind"], meta["name"], meta["config"])
+    except HybridnavError as exc:
+        raise HybridnavError(f"{resolve(path) / CONFIG}: cannot rebuild the model: {exc}") from exc
+    load_weights(model, path)
+    return model.to(device).eval()
+
+
+def load_training_state(out_dir: str | Path) -> TrainingState:
+    """Optimizer and trainer state of the latest checkpoint, for resume."""
+    ckpt = resolve(out_dir)
+    trainer = _read_json(ckpt / TRAINER, f"delete {out_dir} to train from scratch")
+    opt_path = ckpt / OPTIMIZER
+    optimizer = None
+    if opt_path.is_file():
+        try:
+            optimizer = torch.load(opt_path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # torch raises several unrelated types for truncated/corrupt pickles
+            raise HybridnavError(f"{opt_path}: optimizer state unreadable ({exc.__class__.__name__}); "
+                                 f"delete {out_dir} to train from scratch") from exc
+    return TrainingState(ckpt, optimizer, trainer)
