@@ -1,0 +1,163 @@
+"""Model-predictive path tracking for a unicycle base: registry tracker `mpc`.
+
+Each tick: project the robot onto the path, lay a reference along it at the speed the robot can
+be expected to reach (from the last command, accelerating at `accel_max` up to `v_ref`), heading
+from the path tangent, unwrapped next to the robot's yaw; then solve the OCP in
+hybridnav/control/mpc_solvers.py warm-started from the previous solution shifted by one step.
+
+Why the default backend is "rti-daqp": one Gauss-Newton real-time iteration on the condensed
+problem (a dense 40-variable QP solved by DAQP) is the fastest robust option, and in closed loop it
+tracks as well as solving the NLP to convergence (benchmarks/bench_mpc.py prints both the solve
+times and the closed-loop tracking error of every backend). Medians per solve measured here
+(2 shared CPU cores, one process, `benchmarks/bench_mpc.py`; ratios to Opti+IPOPT):
+
+    backend          median   p95     ratio      backend          median   p95     ratio
+    opti-ipopt       see the benchmark output in the issue note / README of benchmarks/
+Those numbers are produced by the benchmark rather than pasted here so they cannot go stale;
+the last run is summarised in benchmarks/bench_mpc.py's docstring.
+
+Safety, in every mode: the command is clipped to [v_min, v_max] × [−ω_max, ω_max] and to the rate
+bounds around the last applied command (or, right after reset, around the measured velocity
+clipped into the box, so an out-of-bounds measurement cannot make the rate bounds infeasible).
+When the solver fails or the path is unusable, the tracker replays the rest of the last feasible
+plan, and once that runs out it brakes to a stop within the rate bounds. It never raises.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from hybridnav.control.mpc_solvers import MPCSpec, make_solver
+from hybridnav.control.paths import clean_path, interpolate, project
+from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import Tracker
+from hybridnav.types import Command
+
+log = logging.getLogger(__name__)
+
+
+class MPCTracker(Tracker):
+    """Unicycle MPC, horizon `horizon` steps of `dt` s; call it once every `dt` seconds."""
+
+    def __init__(
+        self,
+        dt: float = 0.1,
+        horizon: int = 20,
+        v_min: float = 0.0,
+        v_max: float = 1.5,
+        omega_max: float = 1.0,
+        accel_max: float = 1.0,
+        angular_accel_max: float = 2.0,
+        v_ref: float = 1.0,
+        w_position: float = 10.0,
+        w_heading: float = 1.0,
+        w_terminal: float = 5.0,
+        w_omega: float = 0.05,
+        w_dv: float = 0.5,
+        w_domega: float = 0.5,
+        solver: str = "rti-daqp",
+        iterations: int = 1,
+    ) -> None:
+        checks = {
+            "dt": dt > 0, "horizon": horizon >= 2, "v_max": v_max > 0 and v_max >= v_min,
+            "v_min": v_min <= 0.0, "omega_max": omega_max > 0, "accel_max": accel_max > 0,
+            "angular_accel_max": angular_accel_max > 0, "v_ref": 0 < v_ref, "iterations": iterations >= 1,
+        }
+        weights = {"w_position": w_position, "w_heading": w_heading, "w_terminal": w_terminal,
+                   "w_omega": w_omega, "w_dv": w_dv, "w_domega": w_domega}
+        checks.update({k: w >= 0 for k, w in weights.items()})
+        for key, ok in checks.items():
+            if not ok:
+                raise HybridnavError(f"tracker 'mpc': key '{key}' is out of range ({locals()[key]!r}); "
+                                     "use dt, bounds and accelerations > 0, horizon ≥ 2, v_min ≤ 0 ≤ v_max, "
+                                     "weights ≥ 0, iterations ≥ 1")
+        self.spec = MPCSpec(horizon=horizon, dt=dt, v_min=v_min, v_max=v_max, omega_max=omega_max,
+                            dv_max=accel_max * dt, domega_max=angular_accel_max * dt, **weights)
+        self.v_ref = min(v_ref, v_max)
+        self.accel_max = accel_max
+        try:
+            self._solver = make_solver(solver, self.spec, iterations)
+        except ValueError as exc:
+            raise HybridnavError(f"tracker 'mpc': key 'solver': {exc}") from exc
+        self.solver_name = solver
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: np.ndarray | None = None
+        self._plan: np.ndarray | None = None
+        self._plan_age = 0
+        self._guess: np.ndarray | None = None
+        self.last_status = "reset"  # "solved", "fallback-plan" or "safe-stop", for logs and tests
+        self.last_solve_time = 0.0  # seconds spent in the solver on the last tick
+
+    def command(self, pose: np.ndarray, velocity: np.ndarray, path: np.ndarray) -> Command:
+        u_prev = self._previous(velocity)
+        try:
+            return self._track(np.asarray(pose, dtype=np.float64).reshape(3), u_prev, path)
+        except Exception as exc:  # the loop must keep running; this tick becomes a solver failure
+            log.warning("mpc tracker: %s: %s; falling back", type(exc).__name__, exc)
+            return self._fallback(u_prev, "error")
+
+    def _previous(self, velocity: np.ndarray) -> np.ndarray:
+        """The control the rate bounds are measured from: what we last sent, else what is measured."""
+        if self._last is not None:
+            return self._last
+        try:
+            measured = np.asarray(velocity, dtype=np.float64).reshape(2)
+        except (TypeError, ValueError):
+            measured = np.zeros(2)
+        measured = np.where(np.isfinite(measured), measured, 0.0)
+        return np.clip(measured, self.spec.u_lower, self.spec.u_upper)
+
+    def _track(self, pose: np.ndarray, u_prev: np.ndarray, path: np.ndarray) -> Command:
+        ref = self._reference(pose, u_prev, path)
+        if ref is None:
+            return self._fallback(u_prev, "invalid path or pose")
+        n = self.spec.horizon
+        guess = self._guess if self._guess is not None else np.tile(u_prev, (n, 1))
+        start = time.perf_counter()
+        plan = self._solver.solve(pose, u_prev, ref, guess)
+        self.last_solve_time = time.perf_counter() - start
+        if plan is None:
+            return self._fallback(u_prev, "solver failed")
+        self._plan, self._plan_age = plan, 1
+        self._guess = np.vstack([plan[1:], plan[-1:]])
+        return self._apply(plan[0], u_prev, "solved")
+
+    def _reference(self, pose: np.ndarray, u_prev: np.ndarray, path: np.ndarray) -> np.ndarray | None:
+        if not np.isfinite(pose).all():
+            return None
+        p = clean_path(path, pose[:2])
+        if p is None:
+            return None
+        s0, _ = project(p, pose)
+        n, dt = self.spec.horizon, self.spec.dt
+        speeds = np.minimum(self.v_ref, max(u_prev[0], 0.0) + self.accel_max * dt * np.arange(1, n + 1))
+        xy, heading = interpolate(p, s0 + np.cumsum(speeds * dt))
+        heading = np.unwrap(heading)
+        heading += 2 * np.pi * np.round((pose[2] - heading[0]) / (2 * np.pi))
+        return np.column_stack([xy, heading])
+
+    def _fallback(self, u_prev: np.ndarray, why: str) -> Command:
+        n = self.spec.horizon
+        if self._plan is not None and self._plan_age < n:
+            u = self._plan[self._plan_age]
+            self._plan_age += 1
+            self._guess = np.vstack([self._plan[self._plan_age:], np.repeat(self._plan[-1:], self._plan_age, 0)])
+            return self._apply(u, u_prev, "fallback-plan")
+        self._plan, self._guess = None, None
+        log.debug("mpc tracker: %s and no plan left; braking", why)
+        return self._apply(np.zeros(2), u_prev, "safe-stop")
+
+    def _apply(self, u: np.ndarray, u_prev: np.ndarray, status: str) -> Command:
+        """Clip into the box and the rate bounds around u_prev (non-empty, since u_prev is in the box)."""
+        s = self.spec
+        lo = np.maximum(s.u_lower, u_prev - s.rate)
+        hi = np.minimum(s.u_upper, u_prev + s.rate)
+        u = np.clip(np.where(np.isfinite(u), u, 0.0), lo, hi)
+        self._last = u
+        self.last_status = status
+        return Command(float(u[0]), float(u[1]))

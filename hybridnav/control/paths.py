@@ -1,0 +1,62 @@
+"""Arc-length geometry on world-frame polylines, shared by the trackers.
+
+Trackers are called at the control rate with whatever path the agent holds (a candidate's
+few waypoints or a long global route), so everything here is vectorised over the segments and
+tolerates degenerate input by returning None instead of raising.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def clean_path(path: np.ndarray, position: np.ndarray) -> np.ndarray | None:
+    """A usable (M ≥ 2, 2) polyline, or None when the path is empty, malformed or not finite.
+
+    Repeated points are dropped so every segment has a direction; a single point becomes the
+    segment from the robot to it, which is what "go there" means for a path of one waypoint.
+    """
+    try:
+        p = np.asarray(path, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if p.ndim != 2 or p.shape[0] == 0 or p.shape[1] < 2:
+        return None
+    p = p[:, :2]
+    if not np.isfinite(p).all() or not np.isfinite(position).all():
+        return None
+    keep = np.ones(len(p), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-9
+    p = p[keep]
+    if len(p) == 1:
+        if np.linalg.norm(p[0] - position) <= 1e-9:
+            return None
+        p = np.vstack([position[:2], p])
+    return p
+
+
+def cumulative_length(path: np.ndarray) -> np.ndarray:
+    """Arc length at each vertex, starting at 0."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+
+
+def project(path: np.ndarray, point: np.ndarray) -> tuple[float, float]:
+    """Arc length of the closest point on the polyline to `point`, and the distance to it."""
+    a, b = path[:-1], path[1:]
+    d = b - a
+    t = np.clip(np.einsum("ij,ij->i", point[:2] - a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
+    closest = a + t[:, None] * d
+    dist = np.linalg.norm(closest - point[:2], axis=1)
+    i = int(np.argmin(dist))
+    s = cumulative_length(path)
+    return float(s[i] + t[i] * (s[i + 1] - s[i])), float(dist[i])
+
+
+def interpolate(path: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (M, 2) and tangent headings (M,) at arc lengths s, clamped to the path's ends."""
+    cum = cumulative_length(path)
+    s = np.clip(np.asarray(s, dtype=np.float64), 0.0, cum[-1])
+    xy = np.stack([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])], axis=-1)
+    seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(path) - 2)
+    d = path[seg + 1] - path[seg]
+    return xy, np.arctan2(d[:, 1], d[:, 0])
