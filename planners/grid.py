@@ -1,0 +1,154 @@
+"""`grid-astar`: the exact 8-connected optimum over a cost map, the benchmark's reference.
+
+Graph: one node per cell centre, 8 neighbours. Edge cost = metric length × mean of the two cells'
+costs per metre (+ `length_weight`), which is exactly the integral of the piecewise-constant map
+along the straight centre-to-centre step (half of it lies in each cell, diagonals through the shared
+corner). Diagonal steps are refused when either orthogonal neighbour is lethal, so the route never
+squeezes through a corner touching a wall and always passes the planners' exact segment check.
+
+Search: A* with the octile distance × the map's cheapest cost per metre as heuristic; that is
+consistent (never more than an edge's cost), so the first time the goal is popped its cost is the
+optimum. The kernel is compiled with numba (cached on disk): a Python heap would take many seconds
+on a 1000×1000 map; measured against scikit-image's MCP_Geometric and scipy's csgraph Dijkstra in
+benchmarks/bench_planners.py.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numba
+import numpy as np
+
+from hybridnav.interfaces import GlobalPlanner
+from hybridnav.types import RasterMap, Route
+from planners.costmap import CostField
+
+_DR = np.array([-1, 1, 0, 0, -1, -1, 1, 1], dtype=np.int64)
+_DC = np.array([0, 0, -1, 1, -1, 1, -1, 1], dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _astar(cost: np.ndarray, res: float, extra: float, start: int, goal: int, h_scale: float,
+           allow_corner_cutting: bool) -> tuple[float, np.ndarray]:
+    """Indexed binary-heap A*; returns (optimal cost or inf, parent array with -1 for unreached)."""
+    h, w = cost.shape
+    n = h * w
+    flat = cost.ravel()
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    heap_key = np.empty(n, dtype=np.float64)
+    heap_node = np.empty(n, dtype=np.int64)
+    pos = np.full(n, -1, dtype=np.int64)
+    size = 0
+    gr, gc = goal // w, goal % w
+    diag = math.sqrt(2.0)
+
+    g[start] = 0.0
+    heap_key[0] = 0.0
+    heap_node[0] = start
+    pos[start] = 0
+    size = 1
+    while size > 0:
+        u = heap_node[0]
+        pos[u] = -1
+        size -= 1
+        if size > 0:  # move the last item to the root and sift down
+            key, node = heap_key[size], heap_node[size]
+            i = 0
+            while True:
+                child = 2 * i + 1
+                if child >= size:
+                    break
+                if child + 1 < size and heap_key[child + 1] < heap_key[child]:
+                    child += 1
+                if heap_key[child] >= key:
+                    break
+                heap_key[i], heap_node[i] = heap_key[child], heap_node[child]
+                pos[heap_node[i]] = i
+                i = child
+            heap_key[i], heap_node[i] = key, node
+            pos[node] = i
+        if u == goal:
+            return g[u], parent
+        closed[u] = True
+        ur, uc = u // w, u % w
+        cu = flat[u]
+        for k in range(8):
+            vr, vc = ur + _DR[k], uc + _DC[k]
+            if vr < 0 or vr >= h or vc < 0 or vc >= w:
+                continue
+            v = vr * w + vc
+            cv = flat[v]
+            if closed[v] or not math.isfinite(cv):
+                continue
+            if k >= 4:
+                if not allow_corner_cutting and (not math.isfinite(flat[ur * w + vc]) or not math.isfinite(flat[vr * w + uc])):
+                    continue
+                step = diag * res
+            else:
+                step = res
+            ng = g[u] + step * (0.5 * (cu + cv) + extra)
+            if ng >= g[v]:
+                continue
+            g[v] = ng
+            parent[v] = u
+            dr, dc = abs(vr - gr), abs(vc - gc)
+            hv = h_scale * res * (max(dr, dc) + (diag - 1.0) * min(dr, dc))
+            key = ng + hv
+            i = pos[v]
+            if i < 0:
+                i = size
+                size += 1
+            while i > 0:  # sift up (decrease-key or insert)
+                p = (i - 1) // 2
+                if heap_key[p] <= key:
+                    break
+                heap_key[i], heap_node[i] = heap_key[p], heap_node[p]
+                pos[heap_node[i]] = i
+                i = p
+            heap_key[i], heap_node[i] = key, v
+            pos[v] = i
+    return np.inf, parent
+
+
+def _compress(cells: np.ndarray) -> np.ndarray:
+    """Drop cells in the middle of straight runs; the polyline (and its integral) is unchanged."""
+    if len(cells) <= 2:
+        return cells
+    d = np.diff(cells, axis=0)
+    turn = np.any(d[1:] != d[:-1], axis=1)
+    return cells[np.concatenate([[True], turn, [True]])]
+
+
+class GridAStarPlanner(GlobalPlanner):
+    """Exact grid optimum; `time_budget` is ignored (the search always finishes, ~0.1 s at 1000×1000)."""
+
+    def __init__(self, length_weight: float = 0.0, allow_corner_cutting: bool = False) -> None:
+        self.length_weight = float(length_weight)
+        self.allow_corner_cutting = bool(allow_corner_cutting)
+
+    def plan(self, cost: RasterMap, start: np.ndarray, goal: np.ndarray, time_budget: float = 0.0) -> Route:
+        t0 = time.perf_counter()
+        field = CostField(cost, "grid-astar cost map")
+        start, goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+        for name, p in (("start", start), ("goal", goal)):
+            if not field.inside(float(p[0]), float(p[1])):
+                return Route.none(f"{name} {p.tolist()} is outside the map {field.map.extent}", time.perf_counter() - t0)
+            if field.lethal[field.cell(float(p[0]), float(p[1]))]:
+                return Route.none(f"{name} {p.tolist()} is in a lethal cell", time.perf_counter() - t0)
+        (sr, sc), (gr, gc) = field.cell(*start), field.cell(*goal)
+        h_scale = field.min_cost + self.length_weight
+        best, parent = _astar(field.data, field.res, self.length_weight, sr * field.w + sc, gr * field.w + gc,
+                              h_scale, self.allow_corner_cutting)
+        if not math.isfinite(best):
+            return Route.none("start and goal are not connected through non-lethal cells", time.perf_counter() - t0)
+        chain = [gr * field.w + gc]
+        while chain[-1] != sr * field.w + sc:
+            chain.append(int(parent[chain[-1]]))
+        flat = np.array(chain[::-1], dtype=np.int64)
+        cells = _compress(np.stack([flat // field.w, flat % field.w], axis=1))
+        waypoints = cost.pixel_to_world(cells)
+        return Route(waypoints, True, "exact 8-connected optimum", float(best), time.perf_counter() - t0)
