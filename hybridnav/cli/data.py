@@ -1,0 +1,65 @@
+"""`hybridnav data generate` and `hybridnav data inspect`."""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from hybridnav.errors import HybridnavError
+
+
+def _param(text: str) -> tuple[str, Any]:
+    """KEY=VALUE with VALUE parsed as a TOML value (so 60 is an int, 0.5 a float, "x" a string)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"'{text}': expected KEY=VALUE, e.g. size_m=60")
+    try:
+        return key.strip(), tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key.strip(), value  # a bare word is a string
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    from hybridnav.data.generate import GenerateConfig, generate
+    from hybridnav.registry import create
+
+    params = dict(args.world_param or [])
+    cfg = GenerateConfig(out=Path(args.out), worlds=args.worlds, steps=args.steps, seed=args.seed,
+                         trajectories_per_world=args.trajectories_per_world, world=args.world, world_params=params)
+    manifest = generate(cfg, lambda: create("world", args.world, **params))
+    files = sum(len(w["files"]) for w in manifest["worlds"])
+    print(f"wrote {files} trajectories × {args.steps} frames in {args.out} "
+          f"({'complete' if manifest['complete'] else 'incomplete'}); check with `hybridnav data inspect {args.out}`")
+    return 0
+
+
+def run_inspect(args: argparse.Namespace) -> int:
+    from hybridnav.data.summary import summarize
+
+    summary = summarize(args.path, args.image_width, args.image_height)
+    print("\n".join(summary.lines()))
+    if summary.trajectories == 0:
+        raise HybridnavError(f"{args.path}: no usable trajectories; see the problems above")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("data", help="generate and inspect datasets")
+    verbs = p.add_subparsers(dest="verb", required=True)
+    g = verbs.add_parser("generate", help="explore worlds and write RECON-format trajectories (resumable)")
+    g.add_argument("--out", required=True, help="output directory (rerun the same command to resume)")
+    g.add_argument("--worlds", type=int, required=True, help="number of worlds (seeds seed*1000 + i)")
+    g.add_argument("--steps", type=int, required=True, help="frames per trajectory, recorded at 4 Hz")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--trajectories-per-world", type=int, default=1)
+    g.add_argument("--world", default="mujoco-outdoor", help="world registry name")
+    g.add_argument("--world-param", type=_param, action="append", metavar="KEY=VALUE",
+                   help="world constructor parameter, repeatable (e.g. size_m=60)")
+    g.set_defaults(func=run_generate)
+    i = verbs.add_parser("inspect", help="summary of a dataset, with its validation problems")
+    i.add_argument("path", help="generated directory, RECON .hdf5 file/directory, or visualnav directory")
+    i.add_argument("--image-width", type=int, default=128)
+    i.add_argument("--image-height", type=int, default=96)
+    i.set_defaults(func=run_inspect)
