@@ -1,0 +1,196 @@
+"""One closed-loop episode, and the worker entry point that runs one EpisodeTask.
+
+Workers keep built worlds and agents between episodes (building a world renders its overhead map;
+loading a model reads a checkpoint), so a sweep pays for them once per worker. Agents are built
+under a seed derived from their config, so their weights do not depend on which worker built them,
+and every episode reseeds every RNG from (agent, scenario, seed): the same seed gives the same
+metrics in any worker, in any order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+import traceback
+from collections import OrderedDict
+from typing import Any
+
+import cv2
+import numpy as np
+
+from eval.agent import Agent
+from eval.experiment import AgentSpec, EpisodeTask, ScenarioSpec, import_plugins
+from eval.metrics import episode_metrics
+from eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
+from hybridnav.interfaces import World
+from hybridnav.seeding import seed_everything
+
+TRAJECTORY_PERIOD_S = 0.5  # stored trajectories are downsampled to this spacing
+OVERHEAD_MAX_PX = 768  # overhead thumbnails sent to the store for trajectory plots
+_CACHE_WORLDS, _CACHE_AGENTS = 3, 4
+
+_worlds: OrderedDict[str, tuple[World, FreeSpace, str]] = OrderedDict()
+_agents: OrderedDict[str, Agent] = OrderedDict()
+_overheads_sent: set[str] = set()
+_prepared = False
+
+
+def run_episode(world: World, agent: Agent, plan: EpisodePlan, scenario: ScenarioSpec, reset_seed: int,
+                recorder: Any = None) -> tuple[dict[str, Any], np.ndarray]:
+    """Drive one episode; returns (metrics, true trajectory (T, 4) as t, x, y, yaw)."""
+    obs, info = world.reset(seed=reset_seed, options={"start": tuple(float(v) for v in plan.start)})
+    agent.reset(world, plan.goals_latlon, obs, waypoint_radius=scenario.waypoint_radius_m)
+    if recorder is not None:
+        recorder.episode_start(world, agent, plan)
+    dt = float(world.dt)
+    pose = np.asarray(info.get("true_pose", obs.pose), dtype=np.float64)
+    rows = [(float(info.get("time", obs.time)), *pose)]
+    collisions, touching, reached, success = 0, False, 0, False
+    final = len(plan.goals) - 1
+    for _ in range(int(math.ceil(scenario.time_limit_s / dt - 1e-9))):
+        decisions_before = agent.decision_count
+        command = agent.act(obs)
+        if recorder is not None:
+            recorder.step(obs, pose, agent, agent.decision_count != decisions_before)
+        obs, info = world.step(command, render=agent.render_next(float(obs.time) + dt))
+        pose = np.asarray(info["true_pose"], dtype=np.float64)
+        rows.append((float(info["time"]), *pose))
+        hit = bool(info["collision"])
+        collisions += int(hit and not touching)  # count contacts, not the steps spent touching
+        touching = hit
+        while reached < final and np.linalg.norm(pose[:2] - plan.goals[reached]) <= scenario.waypoint_radius_m:
+            reached += 1
+        if reached == final and np.linalg.norm(pose[:2] - plan.goals[final]) <= scenario.success_radius_m:
+            reached, success = final + 1, collisions == 0
+            break
+        if collisions and scenario.stop_on_collision:
+            break
+    traj = np.asarray(rows, dtype=np.float64)
+    if recorder is not None:
+        recorder.step(obs, pose, agent, False)
+        recorder.close()
+    metrics = episode_metrics(traj[:, 1:3], float(traj[-1, 0] - traj[0, 0]), success, collisions,
+                              plan.shortest_path_m, plan.goals[-1], agent.timings.inference_ms,
+                              agent.timings.planning_ms)
+    metrics.update({
+        "goal_distance_m": plan.goal_distance_m, "shortest_path_source": plan.shortest_path_source,
+        "waypoints_reached": int(reached), "waypoints_total": int(final + 1),
+        "canopy_fraction": plan.canopy_fraction, "decisions": int(agent.decision_count),
+        "replans": int(agent.replans), "global_map_ms": agent.timings.global_map_ms,
+        "selection_ms_median": float(np.median(agent.timings.selection_ms)) if agent.timings.selection_ms
+        else float("nan"),
+        "random_init": bool(agent.random_init),
+    })
+    return metrics, traj
+
+
+def downsample(traj: np.ndarray, period: float = TRAJECTORY_PERIOD_S) -> list[list[float]]:
+    """Keep one row per `period` seconds plus the last, rounded to mm: enough to draw, small to store."""
+    if len(traj) == 0:
+        return []
+    keep = [0]
+    for i in range(1, len(traj)):
+        if traj[i, 0] - traj[keep[-1], 0] >= period - 1e-9:
+            keep.append(i)
+    if keep[-1] != len(traj) - 1:
+        keep.append(len(traj) - 1)
+    return np.round(traj[keep], 3).tolist()
+
+
+# ---------------------------------------------------------------------------------------- worker side
+def _prepare_process(plugins: tuple[str, ...]) -> None:
+    """One torch thread per worker (workers are the parallelism), EGL rendering, plugin components."""
+    global _prepared
+    if not _prepared:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        import torch
+
+        torch.set_num_threads(1)
+        _prepared = True
+    import_plugins(plugins)
+
+
+def _lru_get(cache: OrderedDict, key: str, limit: int, make: Any) -> Any:
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    value = make()
+    cache[key] = value
+    while len(cache) > limit:
+        cache.popitem(last=False)
+    return value
+
+
+def _world(task: EpisodeTask) -> tuple[World, FreeSpace, str]:
+    def make() -> tuple[World, FreeSpace, str]:
+        world = task.world.build()
+        planner = task.reference_planner.build() if task.reference_planner else None
+        space = FreeSpace(world, planner)
+        terrain = hashlib.sha1(np.ascontiguousarray(space.grid.data).tobytes()).hexdigest()[:12]
+        return world, space, terrain
+
+    key = json.dumps([task.world.to_dict(), task.reference_planner.to_dict() if task.reference_planner else None],
+                     sort_keys=True, default=str)
+    return _lru_get(_worlds, key, _CACHE_WORLDS, make)
+
+
+def agent_key(spec: AgentSpec) -> str:
+    return json.dumps(spec.to_dict(), sort_keys=True, default=str)
+
+
+def _agent(spec: AgentSpec) -> Agent:
+    def make() -> Agent:
+        seed_everything(derive_seed("agent", agent_key(spec)))
+        return Agent(spec)
+
+    return _lru_get(_agents, agent_key(spec), _CACHE_AGENTS, make)
+
+
+def world_key(task: EpisodeTask) -> str:
+    return hashlib.sha1(json.dumps(task.world.to_dict(), sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def _overhead_thumbnail(world: World) -> dict[str, Any]:
+    overhead = world.overhead_map()
+    img = np.asarray(overhead.data)
+    scale = min(1.0, OVERHEAD_MAX_PX / max(img.shape[:2]))
+    if scale < 1.0:
+        img = cv2.resize(img, (int(img.shape[1] * scale), int(img.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+    if img.dtype != np.uint8:
+        img = np.clip(img * (255.0 if img.max() <= 1.0 else 1.0), 0, 255).astype(np.uint8)
+    ok, png = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR) if img.ndim == 3 else img)
+    return {"png": png.tobytes() if ok else b"", "x_min": overhead.x_min, "y_max": overhead.y_max,
+            "resolution": overhead.resolution / scale}
+
+
+def run_task(task: EpisodeTask) -> dict[str, Any]:
+    """Run one episode; never raises (a failure is a result the sweep stores and reports)."""
+    start = time.perf_counter()
+    result: dict[str, Any] = {"pid": os.getpid(), "world_key": world_key(task)}
+    try:
+        _prepare_process(task.plugins)
+        world, space, terrain = _world(task)
+        agent = _agent(task.agent)
+        plan = sample_episode(task.scenario, world, space, task.seed, terrain)
+        seed_everything(derive_seed("run", task.agent.name, task.scenario.name, task.seed))
+        recorder = None
+        if task.record_path:
+            from eval.recording import EpisodeRecorder
+
+            recorder = EpisodeRecorder(task.record_path, f"{task.agent.name} / {task.scenario.name} / {task.seed}")
+        metrics, traj = run_episode(world, agent, plan, task.scenario,
+                                    derive_seed("world", task.scenario.sampling_key(), task.seed), recorder)
+        metrics.update({"kind": task.scenario.kind, "difficulty": task.scenario.difficulty, "terrain": terrain})
+        result.update(status="ok", metrics=metrics, trajectory=downsample(traj),
+                      goals=np.round(plan.goals, 3).tolist(), start=np.round(plan.start, 3).tolist())
+        if result["world_key"] not in _overheads_sent:
+            result["overhead"] = _overhead_thumbnail(world)
+            _overheads_sent.add(result["world_key"])
+    except Exception as exc:  # a crashing component must not stop the sweep: report it instead
+        tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
+        result.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback="".join(tb[-6:]))
+    result["wall_s"] = time.perf_counter() - start
+    return result

@@ -1,0 +1,57 @@
+"""Per-episode closed-loop metrics, from the true trajectory (never the robot's own estimate).
+
+SPL follows Anderson et al. 2018: success · d_start / max(d_start, path length), where d_start is the
+shortest path on the true cost grid (the reference grid planner's route, or the straight line when it
+is free; the episode records which).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hybridnav.geometry import path_length
+
+
+def spl(success: bool, shortest_m: float, path_m: float) -> float:
+    if not success:
+        return 0.0
+    if shortest_m <= 0.0:
+        return 1.0
+    return float(shortest_m / max(shortest_m, path_m))
+
+
+def displacement(xy: np.ndarray) -> float:
+    """Net distance from the start to where the episode ended (the paper's Table III)."""
+    xy = np.asarray(xy, dtype=np.float64)
+    return float(np.linalg.norm(xy[-1] - xy[0])) if len(xy) else 0.0
+
+
+def summary_ms(values: list[float]) -> tuple[float, float]:
+    """(mean, median) in ms; NaN when there was nothing to time (e.g. no planner)."""
+    if not values:
+        return float("nan"), float("nan")
+    arr = np.asarray(values, dtype=np.float64)
+    return float(arr.mean()), float(np.median(arr))
+
+
+def episode_metrics(xy: np.ndarray, duration_s: float, success: bool, collisions: int, shortest_m: float,
+                    goal: np.ndarray, inference_ms: list[float], planning_ms: list[float]) -> dict[str, Any]:
+    """Metrics of one episode; `xy` is the true (T, 2) trajectory at the world's step rate."""
+    length = path_length(xy)
+    inf_mean, inf_median = summary_ms(inference_ms)
+    plan_mean, plan_median = summary_ms(planning_ms)
+    return {
+        "success": bool(success),
+        "collisions": int(collisions),
+        "displacement_m": displacement(xy),
+        "path_length_m": length,
+        "avg_velocity_mps": length / duration_s if duration_s > 0 else 0.0,
+        "spl": spl(success, shortest_m, length),
+        "shortest_path_m": float(shortest_m),
+        "final_goal_distance_m": float(np.linalg.norm(np.asarray(xy[-1]) - np.asarray(goal))),
+        "episode_time_s": float(duration_s),
+        "inference_ms_mean": inf_mean, "inference_ms_median": inf_median,
+        "planning_ms_mean": plan_mean, "planning_ms_median": plan_median,
+    }

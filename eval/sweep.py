@@ -1,0 +1,87 @@
+"""`hybridnav eval run CONFIG --out DIR`: every agent × scenario × seed, resumable, into a result store.
+
+Python API for other commands (e.g. `hybridnav reproduce`): `run_sweep(experiment, out_dir, ...)`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from eval.executors import EXECUTORS, make_executor
+from eval.experiment import EpisodeTask, Experiment, load_experiment
+from eval.store import ResultStore
+from hybridnav.errors import HybridnavError
+from hybridnav.progress import bar
+
+
+def run_sweep(experiment: Experiment | str | Path, out_dir: str | Path, executor: str = "local", workers: int = 1,
+              record: bool = False, ray_address: str | None = None, retry_failed: bool = False) -> dict[str, Any]:
+    """Run what the store in `out_dir` lacks; returns counts and throughput of this invocation."""
+    if not isinstance(experiment, Experiment):
+        experiment = load_experiment(experiment)
+    if workers < 0:
+        raise HybridnavError(f"--workers must be ≥ 0 (0 runs episodes in this process), got {workers}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    record_dir = out / "recordings" if record else None
+    if record_dir is not None:
+        record_dir.mkdir(exist_ok=True)
+    tasks = experiment.tasks(record_dir)
+    runner = make_executor(executor, workers, ray_address)
+    with ResultStore(out) as store:
+        done = store.done(tasks, retry_failed)
+        store.set_meta("experiment", {"name": experiment.name, "path": experiment.path,
+                                      "agents": [a.name for a in experiment.agents],
+                                      "scenarios": [s.name for s in experiment.scenarios],
+                                      "seeds": list(experiment.seeds)})
+        pending = [t for t in tasks if t.key not in done]
+        counts = {"ok": 0, "failed": 0}
+        failures: list[str] = []
+        progress = bar(f"eval {experiment.name}", total=len(tasks), unit="episode", initial=len(done))
+
+        def on_result(task: EpisodeTask, result: dict[str, Any]) -> None:
+            store.put(task, result)
+            counts[result["status"]] += 1
+            if result["status"] != "ok":
+                failures.append(f"{task.key}: {result.get('error')}")
+                progress.write(f"episode {task.key} failed: {result.get('error')}")
+            progress.update(1)
+            progress.set_postfix(ok=counts["ok"], failed=counts["failed"])
+
+        start = time.perf_counter()
+        try:
+            runner.run(pending, on_result)
+        finally:
+            progress.close()
+        elapsed = time.perf_counter() - start
+    ran = counts["ok"] + counts["failed"]
+    return {"store": str(store.path), "total": len(tasks), "skipped": len(done), "ran": ran, **counts,
+            "failures": failures, "elapsed_s": elapsed,
+            "episodes_per_min": 60.0 * ran / elapsed if ran and elapsed > 0 else float("nan")}
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    summary = run_sweep(args.config, args.out, args.executor, args.workers, args.record, args.ray_address,
+                        args.retry_failed)
+    print(f"{summary['ran']} episodes run ({summary['ok']} ok, {summary['failed']} failed), "
+          f"{summary['skipped']} already stored, {summary['total']} in the grid; "
+          f"{summary['episodes_per_min']:.2f} episodes/min; store {summary['store']}")
+    for line in summary["failures"]:
+        print(f"failed: {line}")
+    return 1 if summary["failed"] else 0
+
+
+def register(verbs: argparse._SubParsersAction) -> None:
+    p = verbs.add_parser("run", help="closed-loop sweep: agents × scenarios × seeds into a resumable store")
+    p.add_argument("config", help="experiment TOML (see eval/configs/quick.toml)")
+    p.add_argument("--out", required=True, help="directory for the result store (rerun to resume)")
+    p.add_argument("--executor", choices=EXECUTORS, default="local")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (local) or concurrent tasks (ray); "
+                   "0 runs in this process")
+    p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: $RAY_ADDRESS, else local)")
+    p.add_argument("--record", action="store_true", help="write a rerun .rrd per episode under OUT/recordings")
+    p.add_argument("--retry-failed", action="store_true", help="run failed episodes again")
+    p.set_defaults(func=_cmd)
