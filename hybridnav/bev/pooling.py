@@ -52,6 +52,14 @@ class PoolPlan:
     def num_points(self) -> int:
         return int(self.ranks_bev.numel())
 
+    def to(self, device: torch.device | str) -> PoolPlan:
+        """The same plan with its index tensors on `device` (a no-op copy-free return when already there)."""
+        if self.ranks_bev.device == torch.device(device):
+            return self
+        moved = {k: getattr(self, k).to(device) for k in
+                 ("ranks_depth", "ranks_feat", "ranks_bev", "cell_offsets", "by_feat", "feat_offsets")}
+        return PoolPlan(**moved, num_depth=self.num_depth, num_feat=self.num_feat, grid=self.grid)
+
 
 def _offsets(sorted_keys: np.ndarray, size: int) -> torch.Tensor:
     counts = np.bincount(sorted_keys, minlength=size)
@@ -95,7 +103,7 @@ def pool_plan(cameras: Sequence[CameraModel], grid: BEVGrid, bins: DepthBins) ->
 
 def _batched(index: torch.Tensor, offsets: torch.Tensor, stride: int, count: int, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Indices and bag offsets of a block-diagonal batch: sample b reads rows b·stride.. of the table."""
-    b = torch.arange(batch, dtype=torch.int64)[:, None]
+    b = torch.arange(batch, dtype=torch.int64, device=index.device)[:, None]
     return (index[None] + b * stride).reshape(-1), (offsets[None] + b * count).reshape(-1)
 
 

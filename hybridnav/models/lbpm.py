@@ -1,0 +1,294 @@
+"""LBPM, the paper's local BEV planning model: BEV perception encoder + task-driven goal decoder.
+
+Per frame: EfficientNet trunk → LSS lift (76 depth bins, stride 8) → fast BEV pooling with the
+plan precomputed for the fixed camera → 100×100×C BEV → a per-frame BEV stem (stride 4, 25×25).
+The P context stems and the current one are stacked on channels and fused by a small BEV CNN
+into the observation embedding. The goal image is embedded from the trunk's pooled stride-32
+features. Posterior p(z | o_w, o_{t−P:t}) = GaussianLatent([goal, obs]) in navigation mode, prior
+N(0, I) in exploration mode; the decoder maps (obs, z) to temporal distance, H waypoints
+(x, y cumulative in metres, unit (cos, sin)) and the goal's GNSS offset (metres, robot frame).
+
+Loss (VIB, eq. 2 of the paper): MSE(d) + λ·(MSE(waypoints | action_mask) + MSE(gnss | positive))
++ β·KL(posterior ‖ N(0, I)) [+ λ_depth·CE(depth bins) with depth_supervision]. Distances enter the
+loss divided by max_distance and GNSS offsets divided by gnss_scale, so every term is O(1); the
+GNSS term skips negatives, whose goal lies on another trajectory.
+
+Deployment cache: everything computed from ONE frame (the per-frame BEV stem output, its BEV
+summary, and for goals the goal embedding input) is kept in an LRU keyed by the caller's frame
+id, or by a digest of the image bytes when no id is given. A step with a sliding context window
+and a fixed goal then runs the trunk, lift and pooling on the new frame only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from collections.abc import Hashable, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from baselines.gnm import actions_from_raw, masked_mse
+from hybridnav.bev.grid import BEVGrid, DepthBins, default_camera, feature_camera
+from hybridnav.bev.lift import LiftHead, conv_bn_act, depth_loss
+from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
+from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import LocalModel
+from hybridnav.models.efficientnet import EfficientNetTrunk
+from hybridnav.models.mobilenet import check_frames, propose_frames
+from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
+from hybridnav.types import CameraModel, Candidates
+
+LIFT_STRIDE = 8
+STEM_STRIDE = 4
+LABELS = ("distance", "waypoints", "gnss_offset", "action_mask", "negative")
+
+
+class LBPM(nn.Module, LocalModel):
+    """Local BEV planning model (Dual-BEV Nav, section III-A)."""
+
+    def __init__(self, context_size: int = 5, horizon: int = 5, latent_dim: int = 32, bev_channels: int = 64,
+                 width_mult: float = 1.0, depth_mult: float = 1.0, image_width: int = 128, image_height: int = 96,
+                 camera: dict[str, Any] | None = None, lambda_action: float = 1.0, beta_kl: float = 1e-3,
+                 depth_supervision: bool = False, lambda_depth: float = 1.0, max_distance: float = 20.0,
+                 gnss_scale: float = 10.0, embed_dim: int = 256, lift_channels: int = 128,
+                 fuse_channels: int = 128, drop_path_rate: float = 0.0, trunk_weights: str | None = None,
+                 cache_size: int = 16) -> None:
+        super().__init__()
+        if context_size < 0 or horizon < 1 or latent_dim < 1 or max_distance <= 0 or gnss_scale <= 0 or cache_size < 0:
+            raise HybridnavError(
+                f"lbpm: need context_size >= 0, horizon >= 1, latent_dim >= 1, max_distance > 0, gnss_scale > 0, "
+                f"cache_size >= 0; got {context_size}, {horizon}, {latent_dim}, {max_distance}, {gnss_scale}, {cache_size}")
+        self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        self._config["trunk_weights"] = None  # a checkpoint carries the trained trunk itself
+        self.context_size, self.horizon = context_size, horizon
+        self.image_width, self.image_height = image_width, image_height
+        self.lambda_action, self.beta_kl, self.lambda_depth = lambda_action, beta_kl, lambda_depth
+        self.depth_supervision = depth_supervision
+        self.max_distance, self.gnss_scale = max_distance, gnss_scale
+        self.grid, self.bins = BEVGrid(), DepthBins()
+        try:
+            self.camera = default_camera(image_width, image_height) if camera is None else CameraModel.from_dict(camera)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise HybridnavError(f"lbpm: key 'camera' is not a CameraModel.to_dict() table ({exc}); "
+                                 "give width, height, fx, fy, cx, cy and a 4x4 cam_to_robot") from exc
+        self.feature_camera = feature_camera(self.camera, image_width, image_height, LIFT_STRIDE)
+        self._plans: dict[str, PoolPlan] = {"cpu": pool_plan([self.feature_camera], self.grid, self.bins)}
+
+        self.trunk = EfficientNetTrunk(width_mult, depth_mult, drop_path_rate)
+        if trunk_weights:
+            self.trunk.load_weights(trunk_weights)
+        self.lift = LiftHead(self.trunk.out_channels, self.bins.count, bev_channels, lift_channels)
+        # Patchify 100×100 → 25×25 first: the stem runs once per frame and the fusion on the small grid.
+        self.bev_stem = nn.Sequential(nn.Conv2d(bev_channels, bev_channels, STEM_STRIDE, STEM_STRIDE, bias=False),
+                                      nn.BatchNorm2d(bev_channels), nn.SiLU(inplace=True),
+                                      conv_bn_act(bev_channels, bev_channels))
+        self.fuse = nn.Sequential(
+            conv_bn_act((context_size + 1) * bev_channels, fuse_channels, 1),
+            conv_bn_act(fuse_channels, fuse_channels, 3, 2), conv_bn_act(fuse_channels, fuse_channels, 3, 2),
+            nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(16 * fuse_channels, embed_dim), nn.SiLU())
+        self.goal_proj = nn.Sequential(nn.Linear(self.trunk.out_channels[-1], embed_dim), nn.SiLU())
+        self.posterior = GaussianLatent(2 * embed_dim, latent_dim)
+        self.decoder = nn.Sequential(nn.Linear(embed_dim + latent_dim, 256), nn.SiLU(), nn.Linear(256, 256), nn.SiLU())
+        self.head = nn.Linear(256, 1 + 4 * horizon + 2)
+        self._cache: OrderedDict[tuple[str, Hashable], tuple[torch.Tensor, ...]] = OrderedDict()
+        self.cache_size = cache_size
+        self.cache_stats = {"hits": 0, "misses": 0}
+
+    def config(self) -> dict[str, Any]:
+        return dict(self._config)
+
+    # ----- cache bookkeeping: cached features are only valid for the weights they came from -----
+    def clear_cache(self) -> None:
+        """Forget cached frame features; needed after changing weights other than by load_state_dict/train."""
+        self._cache.clear()
+
+    def train(self, mode: bool = True) -> LBPM:
+        if mode:  # entering training: weights are about to change
+            self.clear_cache()
+        return super().train(mode)
+
+    def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
+        self.clear_cache()
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)
+
+    def _apply(self, fn: Any, recurse: bool = True) -> LBPM:  # .to(), .cuda(), .half(): cached tensors go stale
+        self.clear_cache()
+        return super()._apply(fn, recurse)
+
+    def _plan(self, device: torch.device) -> PoolPlan:
+        key = str(device)
+        if key not in self._plans:
+            self._plans[key] = self._plans["cpu"].to(device)
+        return self._plans[key]
+
+    # ----- per-frame encoders -----
+    def _bev(self, feats: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Trunk features of n frames → (depth logits (n, D, h, w), BEV (n, C, NX, NY))."""
+        logits, context = self.lift(feats)
+        depth = logits.softmax(dim=1)
+        bev = bev_pool(depth.unsqueeze(1), context.unsqueeze(1), self._plan(logits.device))
+        return logits, bev.to(context.dtype)
+
+    def _decode(self, obs: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        out = self.head(self.decoder(torch.cat([obs, z], dim=-1)))
+        distance = out[:, 0] * self.max_distance
+        waypoints = actions_from_raw(out[:, 1:1 + 4 * self.horizon], self.horizon)
+        return distance, waypoints, out[:, 1 + 4 * self.horizon:] * self.gnss_scale
+
+    # ----- training batches (shared-frame layout, each distinct frame encoded once) -----
+    def _check_batch(self, batch: dict[str, Any], labels: bool) -> None:
+        needed = ("frames", "context_idx", "current_idx", "goal_idx") + (LABELS if labels else ())
+        missing = [k for k in needed if k not in batch]
+        if missing:
+            raise HybridnavError(f"lbpm: batch is missing key '{missing[0]}'; build batches with "
+                                 "hybridnav.data.samples (keys: " + ", ".join(needed) + ")")
+        check_frames(batch["frames"], self.image_width, self.image_height, "lbpm")
+        ctx = batch["context_idx"]
+        if ctx.ndim != 2 or ctx.shape[1] != self.context_size:
+            raise HybridnavError(f"lbpm: batch['context_idx'] has shape {tuple(ctx.shape)}, the model takes "
+                                 f"{self.context_size} context frames; build the SampleIndex with "
+                                 f"context_size={self.context_size}")
+
+    def _encode_batch(self, batch: dict[str, Any]) -> dict[str, torch.Tensor]:
+        frames = batch["frames"]
+        ctx, cur, goal = batch["context_idx"].long(), batch["current_idx"].long(), batch["goal_idx"].long()
+        obs_idx = torch.cat([ctx, cur[:, None]], dim=1)  # (B, P+1), oldest first, current last
+        used = torch.unique(torch.cat([obs_idx.reshape(-1), goal]))
+        obs_used = torch.unique(obs_idx)
+        pos = torch.full((frames.shape[0],), -1, dtype=torch.long, device=frames.device)
+        pos[used] = torch.arange(used.numel(), device=frames.device)
+        feats = self.trunk(frames[used])
+        obs_rows = pos[obs_used]
+        logits, bev = self._bev([f[obs_rows] for f in feats])
+        codes = self.bev_stem(bev)
+        obs_pos = torch.full_like(pos, -1)
+        obs_pos[obs_used] = torch.arange(obs_used.numel(), device=frames.device)
+        stacked = codes[obs_pos[obs_idx]]  # (B, P+1, C, h, w)
+        obs = self.fuse(stacked.flatten(1, 2))
+        goal_emb = self.goal_proj(feats[-1].mean(dim=(2, 3))[pos[goal]])
+        return {"obs": obs, "goal": goal_emb, "depth_logits": logits, "obs_frames": obs_used}
+
+    def loss(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
+        self._check_batch(batch, labels=True)
+        enc = self._encode_batch(batch)
+        z, mu, logvar = self.posterior(torch.cat([enc["goal"], enc["obs"]], dim=-1))
+        distance, waypoints, gnss = self._decode(enc["obs"], z)
+        target_d = batch["distance"].to(distance.dtype)
+        d_loss = F.mse_loss(distance / self.max_distance, target_d / self.max_distance)
+        a_loss = masked_mse(waypoints, batch["waypoints"].to(waypoints.dtype), batch["action_mask"].to(waypoints.dtype))
+        gnss_label = batch["gnss_offset"].to(gnss.dtype)
+        positive = (~batch["negative"].bool()) & torch.isfinite(gnss_label).all(dim=-1)
+        x_loss = masked_mse(gnss / self.gnss_scale, torch.nan_to_num(gnss_label) / self.gnss_scale, positive.to(gnss.dtype))
+        kl = kl_to_standard_normal(mu, logvar)
+        loss = d_loss + self.lambda_action * (a_loss + x_loss) + self.beta_kl * kl
+        parts = {"distance_mse": float(d_loss.detach()), "action_mse": float(a_loss.detach()),
+                 "gnss_mse": float(x_loss.detach()), "kl": float(kl.detach())}
+        if self.depth_supervision:
+            if "depth" not in batch:
+                raise HybridnavError("lbpm: depth_supervision=true but the batch has no 'depth'; generate the data "
+                                     "with depth images or set depth_supervision = false")
+            depth = batch["depth"][enc["obs_frames"]]
+            if tuple(depth.shape[1:]) != (self.image_height, self.image_width):
+                raise HybridnavError(f"lbpm: batch['depth'] has shape {tuple(batch['depth'].shape)}, expected "
+                                     f"(N, {self.image_height}, {self.image_width}) like the frames")
+            dl = depth_loss(enc["depth_logits"], depth.float(), self.bins, LIFT_STRIDE)
+            loss = loss + self.lambda_depth * dl
+            parts["depth_ce"] = float(dl.detach())
+        return loss, parts
+
+    def predict_distance(self, batch: dict[str, Any]) -> torch.Tensor:
+        """Distance decoded from the posterior mean (no sampling noise in what Table I scores)."""
+        self._check_batch(batch, labels=False)
+        enc = self._encode_batch(batch)
+        _, mu, _ = self.posterior(torch.cat([enc["goal"], enc["obs"]], dim=-1))
+        return self._decode(enc["obs"], mu)[0]
+
+    # ----- deployment -----
+    def _cached(self, frames: torch.Tensor, keys: list[tuple[str, Hashable]]) -> list[tuple[torch.Tensor, ...]]:
+        """Per-frame encodings, running the trunk (and lift for 'obs' keys) only on frames not seen before."""
+        missing = [i for i, k in enumerate(keys) if k not in self._cache]
+        self.cache_stats["hits"] += len(keys) - len(missing)
+        self.cache_stats["misses"] += len(missing)
+        fresh: dict[int, tuple[torch.Tensor, ...]] = {}
+        if missing:
+            feats = self.trunk(frames[missing])
+            obs_rows = [r for r, i in enumerate(missing) if keys[i][0] == "obs"]
+            if obs_rows:
+                _, bev = self._bev([f[obs_rows] for f in feats])
+                codes = self.bev_stem(bev)
+                summary = bev.float().norm(dim=1)  # (n, NX, NY): where the lift put feature energy
+                for n, r in enumerate(obs_rows):
+                    fresh[missing[r]] = (codes[n], summary[n])
+            pooled = feats[-1].mean(dim=(2, 3))
+            for r, i in enumerate(missing):
+                if keys[i][0] == "goal":
+                    fresh[i] = (pooled[r],)
+        out = []
+        for i, k in enumerate(keys):
+            if i in fresh:
+                value = fresh[i]
+                if self.cache_size:
+                    self._cache[k] = value
+            else:
+                value = self._cache[k]
+                self._cache.move_to_end(k)
+            out.append(value)
+        while len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+        return out
+
+    @staticmethod
+    def _digest(frame: torch.Tensor) -> str:
+        return hashlib.blake2b(frame.detach().cpu().contiguous().numpy().tobytes(), digest_size=16).hexdigest()
+
+    @torch.no_grad()
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
+                seed: int | None = None, generator: torch.Generator | None = None,
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None) -> Candidates:
+        """K candidates: posterior samples toward `goal`, or prior samples (exploration) when goal is None.
+
+        frame_ids (one per context frame + current, e.g. timestamps) and goal_id key the feature cache;
+        without them frames are keyed by a digest of their pixels. seed / generator fix the latents.
+        """
+        if num_candidates < 1:
+            raise HybridnavError(f"lbpm.propose: num_candidates must be >= 1, got {num_candidates}")
+        device = next(self.parameters()).device
+        obs = torch.cat([propose_frames(context, self.context_size, self.image_width, self.image_height,
+                                        "lbpm.propose context", device) if self.context_size else
+                         torch.zeros(0, 3, self.image_height, self.image_width, device=device),
+                         propose_frames(current, 1, self.image_width, self.image_height, "lbpm.propose current", device)])
+        if frame_ids is not None and len(frame_ids) != obs.shape[0]:
+            raise HybridnavError(f"lbpm.propose: frame_ids has {len(frame_ids)} ids, expected {obs.shape[0]} "
+                                 "(context frames then the current one)")
+        ids = list(frame_ids) if frame_ids is not None else [self._digest(f) for f in obs]
+        keys: list[tuple[str, Hashable]] = [("obs", i) for i in ids]
+        frames = obs
+        if goal is not None:
+            goal_frame = propose_frames(goal, 1, self.image_width, self.image_height, "lbpm.propose goal", device)
+            keys.append(("goal", goal_id if goal_id is not None else self._digest(goal_frame[0])))
+            frames = torch.cat([obs, goal_frame])
+        if generator is None and seed is not None:
+            generator = torch.Generator(device=device).manual_seed(seed)
+        was_training = self.training
+        self.eval()
+        try:
+            enc = self._cached(frames, keys)
+            codes = torch.stack([e[0] for e in enc[:obs.shape[0]]])
+            obs_emb = self.fuse(codes.flatten(0, 1).unsqueeze(0)).expand(num_candidates, -1)
+            if goal is None:
+                z = self.posterior.prior(num_candidates, generator=generator, device=device)
+            else:
+                goal_emb = self.goal_proj(enc[-1][0].unsqueeze(0))
+                _, mu, logvar = self.posterior(torch.cat([goal_emb, obs_emb[:1]], dim=-1))
+                eps = torch.randn(num_candidates, mu.shape[-1], generator=generator, device=device)
+                z = mu + eps * torch.exp(0.5 * logvar)
+            distance, waypoints, gnss = self._decode(obs_emb, z)
+            bev = enc[obs.shape[0] - 1][1]
+        finally:
+            self.train(was_training)
+        return Candidates(waypoints=waypoints.double().cpu().numpy(), distance=distance.double().cpu().numpy(),
+                          gnss_offset=gnss.double().cpu().numpy(), extras={"bev": bev.cpu().numpy().astype(np.float32)})
