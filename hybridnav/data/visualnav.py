@@ -12,6 +12,7 @@ offsets; the warning at load time says so.
 from __future__ import annotations
 
 import builtins
+import codecs
 import io
 import logging
 import pickle
@@ -46,6 +47,8 @@ def _numpy_allowed() -> dict[tuple[str, str], object]:
         allowed[(f"{package}.numeric", "_frombuffer")] = numeric._frombuffer
     allowed[("numpy", "ndarray")] = np.ndarray
     allowed[("numpy", "dtype")] = np.dtype
+    # Protocol 2 stores bytes (array buffers) as _codecs.encode(str, "latin1"): a pure data transform.
+    allowed[("_codecs", "encode")] = codecs.encode
     return allowed
 
 
