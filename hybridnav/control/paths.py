@@ -1,8 +1,9 @@
 """Arc-length geometry on world-frame polylines, shared by the trackers.
 
 Trackers are called at the control rate with whatever path the agent holds (a candidate's
-few waypoints or a long global route), so everything here is vectorised over the segments and
-tolerates degenerate input by returning None instead of raising.
+few waypoints or a long global route), and the corridor selector measures candidates against a
+route, so everything here is vectorised over segments and points; degenerate input gives None
+from clean_path instead of an exception.
 """
 
 from __future__ import annotations
@@ -40,16 +41,25 @@ def cumulative_length(path: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
 
 
+def project_points(path: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length of the closest polyline point and the distance to it, for points (..., 2) at once."""
+    pts = np.asarray(points, dtype=np.float64)
+    flat = pts.reshape(-1, 2)
+    a, d = path[:-1], np.diff(path, axis=0)
+    rel = flat[:, None, :] - a[None]  # (M, S, 2)
+    t = np.clip(np.einsum("msj,sj->ms", rel, d) / np.einsum("sj,sj->s", d, d), 0.0, 1.0)
+    dist = np.linalg.norm(rel - t[..., None] * d[None], axis=-1)
+    i = np.argmin(dist, axis=1)
+    rows = np.arange(len(flat))
+    seg_len = np.linalg.norm(d, axis=1)
+    s = cumulative_length(path)[i] + t[rows, i] * seg_len[i]
+    return s.reshape(pts.shape[:-1]), dist[rows, i].reshape(pts.shape[:-1])
+
+
 def project(path: np.ndarray, point: np.ndarray) -> tuple[float, float]:
     """Arc length of the closest point on the polyline to `point`, and the distance to it."""
-    a, b = path[:-1], path[1:]
-    d = b - a
-    t = np.clip(np.einsum("ij,ij->i", point[:2] - a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
-    closest = a + t[:, None] * d
-    dist = np.linalg.norm(closest - point[:2], axis=1)
-    i = int(np.argmin(dist))
-    s = cumulative_length(path)
-    return float(s[i] + t[i] * (s[i + 1] - s[i])), float(dist[i])
+    s, dist = project_points(path, np.asarray(point, dtype=np.float64)[:2])
+    return float(s), float(dist)
 
 
 def interpolate(path: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,68 @@
+"""GNM's deployment controller: registry tracker `pd`.
+
+GNM (drive-any-robot) drives at 4 Hz towards its predicted waypoint index 2 with a proportional
+law: v = dx/DT, ω = arctan(dy/dx)/DT in the robot frame, v clipped to [0, v_max], ω to ±ω_max;
+a waypoint on the robot turns towards its heading, one straight to the side turns ±π/(2·DT).
+Adapted here to a world-frame path: the path is expressed in the robot frame and the target is
+the vertex `waypoint_index` after the vertex nearest the robot (at decision time that is the
+candidate's waypoint 2, as in GNM). One deviation: GNM's waypoints are always predicted ahead,
+but a world-frame path can lie behind the robot, where arctan(dy/dx) steers the wrong way, so a
+target behind makes the robot turn on the spot towards it, and a path's end behind it stops it. Meant for candidate waypoints spaced
+about one decision period apart, not for dense routes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hybridnav.geometry import world_to_robot, wrap_angle
+from hybridnav.interfaces import Tracker
+from hybridnav.types import Command
+
+
+class PDTracker(Tracker):
+    def __init__(
+        self,
+        dt: float = 0.25,
+        waypoint_index: int = 2,
+        v_max: float = 1.5,
+        omega_max: float = 1.0,
+        eps: float = 1e-8,
+    ) -> None:
+        self.dt = dt
+        self.waypoint_index = max(int(waypoint_index), 0)
+        self.v_max = v_max
+        self.omega_max = omega_max
+        self.eps = eps
+
+    def reset(self) -> None:
+        """Stateless, like GNM's controller."""
+
+    def command(self, pose: np.ndarray, velocity: np.ndarray, path: np.ndarray) -> Command:
+        try:
+            pose = np.asarray(pose, dtype=np.float64).reshape(3)
+            p = np.asarray(path, dtype=np.float64)
+            if p.ndim != 2 or len(p) == 0 or p.shape[1] < 2 or not (np.isfinite(p[:, :2]).all() and np.isfinite(pose).all()):
+                return Command(0.0, 0.0)
+            return self._command(pose, p[:, :2])
+        except (TypeError, ValueError, IndexError):
+            return Command(0.0, 0.0)
+
+    def _command(self, pose: np.ndarray, path: np.ndarray) -> Command:
+        nearest = int(np.argmin(np.linalg.norm(path - pose[:2], axis=1)))
+        i = min(nearest + self.waypoint_index, len(path) - 1)
+        dx, dy = world_to_robot(path[i], pose)
+        if abs(dx) < self.eps and abs(dy) < self.eps:
+            if i == 0:
+                return Command(0.0, 0.0)
+            d = path[i] - path[i - 1]
+            v, w = 0.0, float(wrap_angle(math.atan2(d[1], d[0]) - pose[2])) / self.dt
+        elif dx < 0.0 and i == len(path) - 1:  # passed the end of the path: done
+            v, w = 0.0, 0.0
+        elif abs(dx) < self.eps or dx < 0.0:
+            v, w = 0.0, math.copysign(math.pi / (2 * self.dt), dy if dy != 0.0 else 1.0)
+        else:
+            v, w = dx / self.dt, math.atan(dy / dx) / self.dt
+        return Command(float(np.clip(v, 0.0, self.v_max)), float(np.clip(w, -self.omega_max, self.omega_max)))
