@@ -1,0 +1,382 @@
+"""`hybridnav eval report DIR --out DIR`: the paper's closed-loop tables and more, from a result store.
+
+Tables II (success per difficulty, Wilson 95% intervals) and III (average displacement and velocity,
+bootstrap 95% intervals) use the exploration scenarios without degradation knobs, with the paper's
+figures beside ours. Ablation tables group agents (or scenarios) that differ in exactly one setting,
+so each table isolates one cause. Everything is written as Markdown (report.md, linking the rest),
+CSV and PNG.
+
+Python API: `write_report(store_dir, out_dir) -> Path` of report.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from eval.experiment import DIFFICULTY_BANDS
+from eval.stats import bootstrap_ci, wilson_interval
+from eval.store import EpisodeRow, ResultStore
+from hybridnav.errors import HybridnavError
+
+DIFFICULTIES = list(DIFFICULTY_BANDS)
+# The paper's Table II (successes out of 5) and Table III (m, m/s), keyed by (local model, global model).
+PAPER_TABLE2 = {("viking", None): (4, 2, 0), ("gnm", None): (5, 3, 1), ("lbpm", None): (5, 4, 3),
+                ("lbpm", "gbpm"): (5, 5, 4)}
+PAPER_TABLE3 = {("viking", None): (12, 1.5), ("gnm", None): (17, 1.5), ("lbpm", None): (22, 1.5),
+                ("lbpm", "gbpm"): (31, 1.5)}
+PAPER_TRIALS = 5
+
+
+def _component(config: dict[str, Any], key: str) -> str | None:
+    value = config.get(key)
+    return value.get("name") if isinstance(value, dict) else value
+
+
+def paper_key(config: dict[str, Any]) -> tuple[str | None, str | None]:
+    return _component(config, "local_model"), _component(config, "global_model")
+
+
+def difficulty(row: EpisodeRow) -> str | None:
+    label = row.scenario_config.get("difficulty")
+    if label:
+        return label
+    d = row.metrics.get("goal_distance_m")
+    if d is None:
+        return None
+    return "easy" if d < 10.0 else "medium" if d <= 20.0 else "hard"
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, str]:
+    out: dict[str, str] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = json.dumps(v, sort_keys=True)
+    return out
+
+
+def one_setting_groups(configs: dict[str, dict[str, Any]]) -> list[tuple[str, list[tuple[str, str]]]]:
+    """[(setting, [(member name, its value), ...])] for members that differ in that one setting only."""
+    flat = {name: _flatten({k: v for k, v in cfg.items() if k != "name"}) for name, cfg in configs.items()}
+    keys = sorted({k for f in flat.values() for k in f})
+    out = []
+    for key in keys:
+        values = {name: f.get(key, "null") for name, f in flat.items()}
+        if len(set(values.values())) < 2:
+            continue
+        groups: dict[str, list[str]] = defaultdict(list)
+        for name, f in flat.items():
+            rest = json.dumps({k: v for k, v in f.items() if k != key and not k.startswith(key + ".")},
+                              sort_keys=True)
+            groups[rest].append(name)
+        for members in groups.values():
+            if len({values[m] for m in members}) >= 2:
+                out.append((key, [(m, values[m]) for m in members]))
+    return out
+
+
+# ---------------------------------------------------------------------------------------- formatting
+def fmt_rate(s: int, n: int) -> str:
+    if n == 0:
+        return "–"
+    lo, hi = wilson_interval(s, n)
+    return f"{s}/{n} ({100 * s / n:.0f}% [{100 * lo:.0f}–{100 * hi:.0f}])"
+
+
+def fmt_mean(values: list[float], digits: int = 1) -> str:
+    vals = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=np.float64)
+    if len(vals) == 0:
+        return "–"
+    est, lo, hi = bootstrap_ci(vals)
+    return f"{est:.{digits}f} [{lo:.{digits}f}–{hi:.{digits}f}]"
+
+
+def _num(values: list[Any]) -> list[float]:
+    return [float(v) for v in values if v is not None and np.isfinite(float(v))]
+
+
+class Table:
+    def __init__(self, title: str, header: list[str], note: str = "") -> None:
+        self.title, self.header, self.note, self.rows = title, header, note, []
+
+    def add(self, *cells: Any) -> None:
+        self.rows.append([str(c) for c in cells])
+
+    def markdown(self) -> str:
+        lines = [f"### {self.title}", ""]
+        if self.note:
+            lines += [self.note, ""]
+        lines += ["| " + " | ".join(self.header) + " |", "|" + "---|" * len(self.header)]
+        lines += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in self.rows]
+        return "\n".join(lines) + "\n"
+
+    def write_csv(self, path: Path) -> None:
+        with path.open("w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(self.header)
+            writer.writerows(self.rows)
+
+
+# ---------------------------------------------------------------------------------------- tables
+class Report:
+    def __init__(self, rows: list[EpisodeRow], agent_order: list[str]) -> None:
+        self.rows = rows
+        self.ok = [r for r in rows if r.status == "ok"]
+        seen = list(dict.fromkeys(agent_order + [r.agent for r in rows]))
+        self.agents = [a for a in seen if any(r.agent == a for r in rows)]
+        self.agent_configs = {r.agent: r.agent_config for r in rows}
+        self.scenario_configs = {r.scenario: r.scenario_config for r in rows}
+        self.scenarios = list(dict.fromkeys(r.scenario for r in rows))
+        explore = [r for r in self.ok if r.scenario_config.get("kind", "exploration") == "exploration"]
+        nominal = [r for r in explore if not r.scenario_config.get("world")]
+        self.table_rows = nominal or explore  # Tables II/III: undegraded scenarios when there are any
+
+    def _of(self, agent: str, rows: list[EpisodeRow] | None = None) -> list[EpisodeRow]:
+        return [r for r in (self.ok if rows is None else rows) if r.agent == agent]
+
+    def table2(self) -> Table:
+        t = Table("Table II: single-target exploration success", ["agent", "Easy <10 m", "Medium 10–20 m",
+                  "Hard >20 m", "paper (of 5)"],
+                  "Successes/trials (rate [Wilson 95% CI]); success = within 2 m of the GNSS goal before the time "
+                  "limit with no collision. Paper: 5 real-world trials per cell.")
+        for agent in self.agents:
+            mine = self._of(agent, self.table_rows)
+            cells = []
+            for d in DIFFICULTIES:
+                cell = [r for r in mine if difficulty(r) == d]
+                cells.append(fmt_rate(sum(bool(r.metrics["success"]) for r in cell), len(cell)))
+            paper = PAPER_TABLE2.get(paper_key(self.agent_configs[agent]))
+            t.add(agent, *cells, " / ".join(f"{p}/{PAPER_TRIALS}" for p in paper) if paper else "–")
+        return t
+
+    def table3(self) -> Table:
+        t = Table("Table III: average displacement and velocity in single-target exploration",
+                  ["agent", "avg displacement (m)", *[f"{d} (m)" for d in DIFFICULTIES], "avg velocity (m/s)",
+                   "paper displacement (m)", "paper velocity (m/s)"],
+                  "Displacement = straight-line distance from start to where the episode ended; mean [bootstrap "
+                  "95% CI] over episodes.")
+        for agent in self.agents:
+            mine = self._of(agent, self.table_rows)
+            per = [fmt_mean([r.metrics.get("displacement_m") for r in mine if difficulty(r) == d])
+                   for d in DIFFICULTIES]
+            paper = PAPER_TABLE3.get(paper_key(self.agent_configs[agent]))
+            t.add(agent, fmt_mean([r.metrics.get("displacement_m") for r in mine]), *per,
+                  fmt_mean([r.metrics.get("avg_velocity_mps") for r in mine], 2),
+                  paper[0] if paper else "–", paper[1] if paper else "–")
+        return t
+
+    def per_scenario(self) -> Table:
+        t = Table("All scenarios", ["agent", "scenario", "episodes", "failed runs", "success", "SPL", "collisions",
+                                    "displacement (m)", "path length (m)", "episode time (s)", "inference ms (median)",
+                                    "planning ms (median)"])
+        for agent in self.agents:
+            for scenario in self.scenarios:
+                allr = [r for r in self.rows if r.agent == agent and r.scenario == scenario]
+                mine = [r for r in allr if r.status == "ok"]
+                if not allr:
+                    continue
+                m = lambda key: [r.metrics.get(key) for r in mine]  # noqa: E731
+                t.add(agent, scenario, len(allr), len(allr) - len(mine),
+                      fmt_rate(sum(bool(x) for x in m("success")), len(mine)), fmt_mean(_num(m("spl")), 2),
+                      fmt_mean(_num(m("collisions")), 2), fmt_mean(_num(m("displacement_m"))),
+                      fmt_mean(_num(m("path_length_m"))), fmt_mean(_num(m("episode_time_s"))),
+                      fmt_mean(_num(m("inference_ms_median")), 2), fmt_mean(_num(m("planning_ms_median")), 2))
+        return t
+
+    def routes(self) -> Table | None:
+        names = [s for s in self.scenarios if self.scenario_configs[s].get("kind") == "route"]
+        if not names:
+            return None
+        t = Table("Route navigation", ["agent", "scenario", "success", "waypoints reached", "collisions",
+                                       "path length (m)", "route length (m)", "under canopy"],
+                  "Success = the final GNSS waypoint reached (intermediate ones advance within 2 m) with no collision.")
+        for agent in self.agents:
+            for s in names:
+                mine = [r for r in self.ok if r.agent == agent and r.scenario == s]
+                if not mine:
+                    continue
+                frac = [r.metrics["waypoints_reached"] / max(1, r.metrics["waypoints_total"]) for r in mine]
+                t.add(agent, s, fmt_rate(sum(bool(r.metrics["success"]) for r in mine), len(mine)),
+                      fmt_mean(frac, 2), fmt_mean(_num([r.metrics.get("collisions") for r in mine]), 2),
+                      fmt_mean(_num([r.metrics.get("path_length_m") for r in mine])),
+                      fmt_mean(_num([r.metrics.get("shortest_path_m") for r in mine])),
+                      fmt_mean(_num([r.metrics.get("canopy_fraction") for r in mine]), 2))
+        return t
+
+    def ablations(self) -> list[Table]:
+        tables = []
+        for key, members in one_setting_groups(self.agent_configs):
+            t = Table(f"Ablation over agents: {key}", ["agent", key, "episodes", "success", "SPL", "collisions"],
+                      "Agents identical except for this setting; all scenarios pooled.")
+            for agent, value in members:
+                mine = self._of(agent)
+                t.add(agent, value, len(mine), fmt_rate(sum(bool(r.metrics["success"]) for r in mine), len(mine)),
+                      fmt_mean(_num([r.metrics.get("spl") for r in mine]), 2),
+                      fmt_mean(_num([r.metrics.get("collisions") for r in mine]), 2))
+            tables.append(t)
+        for key, members in one_setting_groups(self.scenario_configs):
+            t = Table(f"Ablation over scenarios (degradation): {key}", ["scenario", key, *self.agents],
+                      "Scenarios identical except for this setting (same episodes drawn); success per agent.")
+            for scenario, value in members:
+                cells = []
+                for agent in self.agents:
+                    mine = [r for r in self.ok if r.agent == agent and r.scenario == scenario]
+                    cells.append(fmt_rate(sum(bool(r.metrics["success"]) for r in mine), len(mine)))
+                t.add(scenario, value, *cells)
+            tables.append(t)
+        return tables
+
+    def failures(self) -> Table | None:
+        bad = [r for r in self.rows if r.status != "ok"]
+        if not bad:
+            return None
+        t = Table("Failed runs (crashes, not navigation failures)", ["agent", "scenario", "seed", "error"])
+        for r in bad:
+            t.add(r.agent, r.scenario, r.seed, (r.error or "")[:200])
+        return t
+
+
+# ---------------------------------------------------------------------------------------- plots
+def plot_success_vs_distance(report: Report, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    edges = np.arange(0.0, 45.0, 5.0)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for agent in report.agents:
+        mine = [r for r in report.ok if r.agent == agent and r.scenario_config.get("kind") == "exploration"]
+        d = np.array([r.metrics.get("goal_distance_m", np.nan) for r in mine], dtype=np.float64)
+        s = np.array([bool(r.metrics["success"]) for r in mine])
+        xs, ps, los, his = [], [], [], []
+        for a, b in zip(edges[:-1], edges[1:]):
+            sel = (d >= a) & (d < b)
+            if sel.sum() == 0:
+                continue
+            lo, hi = wilson_interval(int(s[sel].sum()), int(sel.sum()))
+            xs.append((a + b) / 2), ps.append(s[sel].mean()), los.append(lo), his.append(hi)
+        if xs:
+            (line,) = ax.plot(xs, ps, marker="o", label=agent)
+            ax.fill_between(xs, los, his, color=line.get_color(), alpha=0.15)
+    for x in (10, 20):
+        ax.axvline(x, color="grey", lw=0.8, ls=":")
+    ax.set(xlabel="straight-line goal distance (m)", ylabel="success rate", ylim=(-0.02, 1.02),
+           title="Success vs goal distance (Wilson 95% bands)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_trajectories(report: Report, scenario: str, world: str, overhead: tuple[bytes, float, float, float] | None,
+                      path: Path, max_per_agent: int = 6) -> None:
+    import cv2
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 7))
+    if overhead is not None and overhead[0]:
+        png, x_min, y_max, res = overhead
+        img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+        if img is not None:
+            img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+            ax.imshow(img, extent=(x_min, x_min + img.shape[1] * res, y_max - img.shape[0] * res, y_max))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, agent in enumerate(report.agents):
+        mine = [r for r in report.ok if r.agent == agent and r.scenario == scenario and r.world == world]
+        for j, r in enumerate(mine[:max_per_agent]):
+            traj = np.asarray(r.trajectory, dtype=np.float64)
+            if len(traj) == 0:
+                continue
+            ax.plot(traj[:, 1], traj[:, 2], color=colors[i % len(colors)], lw=1.3, alpha=0.9,
+                    label=agent if j == 0 else None)
+            goals = np.asarray(r.goals, dtype=np.float64).reshape(-1, 2)
+            ax.plot(traj[0, 1], traj[0, 2], "o", color="white", mec="black", ms=5)
+            ax.plot(goals[:, 0], goals[:, 1], "*", color="gold", mec="black", ms=11)
+            if len(goals) > 1:
+                ax.plot(np.r_[traj[0, 1], goals[:, 0]], np.r_[traj[0, 2], goals[:, 1]], "--", color="gold", lw=0.8)
+    ax.set(xlabel="x east (m)", ylabel="y north (m)", title=f"Trajectories: {scenario}", aspect="equal")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------- entry points
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in text).strip("_").lower()[:60]
+
+
+def write_report(store_dir: str | Path, out_dir: str | Path) -> Path:
+    """Write report.md with its CSV tables and PNG plots into out_dir; returns the report's path."""
+    with ResultStore(store_dir, create=False) as store:
+        rows, overheads, meta = store.rows(), store.overheads(), store.meta()
+    if not rows:
+        raise HybridnavError(f"{store_dir}: the result store has no episodes yet; run `hybridnav eval run` first")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report = Report(rows, list(meta.get("experiment", {}).get("agents", [])))
+    name = meta.get("experiment", {}).get("name", Path(store_dir).name)
+    tables = [report.table2(), report.table3(), report.per_scenario()]
+    tables += [t for t in (report.routes(),) if t] + report.ablations() + [t for t in (report.failures(),) if t]
+    parts = [f"# Closed-loop evaluation: {name}", "",
+             f"{len(rows)} episodes in the store ({len(report.ok)} ran to the end, "
+             f"{len(rows) - len(report.ok)} crashed). Episodes per cell and 95% intervals are shown in every table.",
+             ""]
+    untrained = sorted({r.agent for r in report.ok if r.metrics.get("random_init")})
+    if untrained:
+        parts += [f"**Untrained local models (random init, no checkpoint):** {', '.join(untrained)}. Their "
+                  "numbers measure the harness, not the method.", ""]
+    sources = sorted({str(r.metrics.get("shortest_path_source")) for r in report.ok})
+    parts += [f"SPL's shortest path d_start comes from: {', '.join(sources)}.", ""]
+    for t in tables:
+        csv_name = f"{_slug(t.title)}.csv"
+        t.write_csv(out / csv_name)
+        parts += [t.markdown(), f"CSV: [{csv_name}]({csv_name})", ""]
+    plot_success_vs_distance(report, out / "success_vs_distance.png")
+    parts += ["## Plots", "", "![success vs goal distance](success_vs_distance.png)", ""]
+    for scenario in report.scenarios:
+        worlds = list(dict.fromkeys(r.world for r in report.ok if r.scenario == scenario))[:2]
+        for world in worlds:
+            png = f"trajectories_{_slug(scenario)}_{world}.png"
+            plot_trajectories(report, scenario, world, overheads.get(world), out / png)
+            parts += [f"![trajectories {scenario}]({png})", ""]
+    parts += ["Every episode's metrics: [episodes.csv](episodes.csv)", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(parts), encoding="utf-8")
+    _write_episodes_csv(rows, out / "episodes.csv")
+    return path
+
+
+def _write_episodes_csv(rows: list[EpisodeRow], path: Path) -> None:
+    keys = sorted({k for r in rows for k in r.metrics})
+    with path.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(["agent", "scenario", "seed", "status", "error", *keys])
+        for r in rows:
+            writer.writerow([r.agent, r.scenario, r.seed, r.status, r.error or "", *[r.metrics.get(k) for k in keys]])
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    path = write_report(args.dir, args.out)
+    print(f"report written to {path}")
+    return 0
+
+
+def register(verbs: argparse._SubParsersAction) -> None:
+    p = verbs.add_parser("report", help="Tables II/III, ablations and plots from a sweep's result store")
+    p.add_argument("dir", help="the --out directory of `hybridnav eval run`")
+    p.add_argument("--out", required=True, help="directory for report.md, CSV tables and PNG plots")
+    p.set_defaults(func=_cmd)
