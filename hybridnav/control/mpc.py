@@ -61,18 +61,18 @@ class MPCTracker(Tracker):
         solver: str = "rti-daqp",
         iterations: int = 1,
     ) -> None:
-        checks = {
-            "dt": dt > 0, "horizon": horizon >= 2, "v_max": v_max > 0 and v_max >= v_min,
-            "v_min": v_min <= 0.0, "omega_max": omega_max > 0, "accel_max": accel_max > 0,
-            "angular_accel_max": angular_accel_max > 0, "v_ref": 0 < v_ref, "iterations": iterations >= 1,
-        }
         weights = {"w_position": w_position, "w_heading": w_heading, "w_terminal": w_terminal,
                    "w_omega": w_omega, "w_dv": w_dv, "w_domega": w_domega}
-        checks.update({k: w >= 0 for k, w in weights.items()})
-        for key, ok in checks.items():
-            if not ok:
-                raise HybridnavError(f"tracker 'mpc': key '{key}' is out of range ({locals()[key]!r}); "
-                                     "use dt, bounds and accelerations > 0, horizon ≥ 2, v_min ≤ 0 ≤ v_max, "
+        values = {"dt": dt, "horizon": horizon, "v_min": v_min, "v_max": v_max, "omega_max": omega_max,
+                  "accel_max": accel_max, "angular_accel_max": angular_accel_max, "v_ref": v_ref,
+                  "iterations": iterations, **weights}
+        ok = {"dt": dt > 0, "horizon": horizon >= 2, "v_min": v_min <= 0.0, "v_max": v_max > 0,
+              "omega_max": omega_max > 0, "accel_max": accel_max > 0, "angular_accel_max": angular_accel_max > 0,
+              "v_ref": v_ref > 0, "iterations": iterations >= 1, **{k: w >= 0 for k, w in weights.items()}}
+        for key, good in ok.items():
+            if not (good and np.isfinite(values[key])):
+                raise HybridnavError(f"tracker 'mpc': key '{key}' is out of range ({values[key]!r}); use dt, "
+                                     "bounds and accelerations > 0, horizon ≥ 2, v_min ≤ 0 < v_max, "
                                      "weights ≥ 0, iterations ≥ 1")
         self.spec = MPCSpec(horizon=horizon, dt=dt, v_min=v_min, v_max=v_max, omega_max=omega_max,
                             dv_max=accel_max * dt, domega_max=angular_accel_max * dt, **weights)
