@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import inspect
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -22,13 +23,17 @@ def _param(text: str) -> tuple[str, Any]:
 
 
 def run_generate(args: argparse.Namespace) -> int:
+    from hybridnav.data.explore import ExploreConfig
     from hybridnav.data.generate import GenerateConfig, generate
-    from hybridnav.registry import create
+    from hybridnav.registry import create, get
 
     params = dict(args.world_param or [])
+    if "dt" in inspect.signature(get("world", args.world)).parameters:
+        # Two world steps per 4 Hz record: the worlds' usual 0.1 s does not divide 0.25 s.
+        params.setdefault("dt", ExploreConfig().record_dt / 2)
     cfg = GenerateConfig(out=Path(args.out), worlds=args.worlds, steps=args.steps, seed=args.seed,
                          trajectories_per_world=args.trajectories_per_world, world=args.world, world_params=params)
-    manifest = generate(cfg, lambda: create("world", args.world, **params))
+    manifest = generate(cfg, lambda ws: create("world", args.world, world_seed=ws, **params))
     files = sum(len(w["files"]) for w in manifest["worlds"])
     print(f"wrote {files} trajectories × {args.steps} frames in {args.out} "
           f"({'complete' if manifest['complete'] else 'incomplete'}); check with `hybridnav data inspect {args.out}`")
@@ -50,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     verbs = p.add_subparsers(dest="verb", required=True)
     g = verbs.add_parser("generate", help="explore worlds and write RECON-format trajectories (resumable)")
     g.add_argument("--out", required=True, help="output directory (rerun the same command to resume)")
-    g.add_argument("--worlds", type=int, required=True, help="number of worlds (seeds seed*1000 + i)")
+    g.add_argument("--worlds", type=int, required=True, help="number of worlds (world seeds seed*1000 + i)")
     g.add_argument("--steps", type=int, required=True, help="frames per trajectory, recorded at 4 Hz")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--trajectories-per-world", type=int, default=1)

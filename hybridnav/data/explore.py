@@ -23,6 +23,7 @@ import numpy as np
 
 from hybridnav.data.images import encode_jpeg
 from hybridnav.data.recon import ReconRecord
+from hybridnav.errors import HybridnavError
 from hybridnav.geometry import world_to_robot, wrap_angle
 from hybridnav.interfaces import World
 from hybridnav.types import Command, RasterMap
@@ -125,6 +126,9 @@ class Explorer:
         self.world = world
         self.cfg = cfg or ExploreConfig()
         self.substeps = max(1, int(round(self.cfg.record_dt / world.dt)))
+        if abs(self.substeps * world.dt - self.cfg.record_dt) > 1e-6:
+            raise HybridnavError(f"world dt = {world.dt} s does not divide the {self.cfg.record_dt} s record interval; "
+                                 f"build the world with dt = {self.cfg.record_dt / 2} (or another divisor)")
         self.grid = PlanningGrid(world.cost_grid(), self.cfg)
 
     def _pick_goal(self, pose: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
@@ -166,7 +170,8 @@ class Explorer:
         """One trajectory of `steps` frames at record_dt, starting from a random free pose."""
         cfg, world = self.cfg, self.world
         start = self._start_pose(rng)
-        obs, info = world.reset(seed=world_seed, options={"start": tuple(float(v) for v in start)})
+        episode = int(rng.integers(2**31))  # GNSS noise etc. of this episode, from the same rng
+        obs, info = world.reset(seed=episode, options={"start": tuple(float(v) for v in start)})
         rows: dict[str, list] = {k: [] for k in ("pos", "yaw", "vel", "cmd", "jpeg", "gnss", "hit", "depth", "true")}
         path, cursor, goal_age, best_left, backoff = None, 0, 0.0, np.inf, 0.0
         cmd, hit = Command(0.0, 0.0), bool(info.get("collision", False))

@@ -66,8 +66,8 @@ def _write_manifest(out: Path, manifest: dict[str, Any]) -> None:
     atomic_write(out / MANIFEST, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
-def generate(cfg: GenerateConfig, make_world: Callable[[], World]) -> dict[str, Any]:
-    """Generate (or finish generating) the dataset; returns the manifest."""
+def generate(cfg: GenerateConfig, make_world: Callable[[int], World]) -> dict[str, Any]:
+    """Generate (or finish generating) the dataset; make_world(world_seed) builds one world. Returns the manifest."""
     if cfg.worlds < 1 or cfg.steps < 1 or cfg.trajectories_per_world < 1:
         raise HybridnavError("--worlds, --steps and --trajectories-per-world must all be at least 1")
     out = Path(cfg.out)
@@ -81,20 +81,21 @@ def generate(cfg: GenerateConfig, make_world: Callable[[], World]) -> dict[str, 
     total = cfg.worlds * cfg.trajectories_per_world
     existing = sum((out / trajectory_file(world_seed(cfg.seed, i), j)).is_file()
                    for i in range(cfg.worlds) for j in range(cfg.trajectories_per_world))
-    world: World | None = None
     with bar("generate frames", total * cfg.steps, unit="frame", initial=existing * cfg.steps) as progress:
         for i in range(cfg.worlds):
             ws = world_seed(cfg.seed, i)
             names = [trajectory_file(ws, j) for j in range(cfg.trajectories_per_world)]
             todo = [j for j, name in enumerate(names) if not (out / name).is_file()]
             if todo or ws not in done:
-                world = world or make_world()
-                world.reset(seed=ws)
-                explorer = Explorer(world, ExploreConfig())
-                for j in todo:
-                    rng = np.random.default_rng([cfg.seed, i, j])
-                    rec = explorer.record(cfg.steps, rng, world_seed=ws, on_frame=lambda: progress.update(1))
-                    write_recon(out / names[j], rec)
+                world = make_world(ws)
+                try:
+                    explorer = Explorer(world, ExploreConfig())
+                    for j in todo:
+                        rng = np.random.default_rng([cfg.seed, i, j])
+                        rec = explorer.record(cfg.steps, rng, world_seed=ws, on_frame=lambda: progress.update(1))
+                        write_recon(out / names[j], rec)
+                finally:
+                    getattr(world, "close", lambda: None)()  # one GL context at a time
                 done[ws] = {"seed": ws, "files": names, "camera": world.camera.to_dict(),
                             "georef": {"lat0": world.georef.lat0, "lon0": world.georef.lon0},
                             "dt": explorer.substeps * world.dt, "explore": asdict(explorer.cfg)}

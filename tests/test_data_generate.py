@@ -1,0 +1,97 @@
+"""`hybridnav data generate` end to end on a tiny world: readable, resumable, deterministic, inspectable."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from hybridnav.cli.main import main
+from hybridnav.data.generated import GeneratedDataset
+from hybridnav.data.recon import read_recon
+from hybridnav.data.samples import SampleIndex
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+ARGS = ["--worlds", "1", "--steps", "30", "--seed", "3", "--trajectories-per-world", "2",
+        "--world-param", "size_m=30"]
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory):
+    out = tmp_path_factory.mktemp("gen")
+    assert main(["data", "generate", "--out", str(out), *ARGS]) == 0
+    return out
+
+
+def test_generate_then_read_and_index(generated):
+    manifest = json.loads((generated / "manifest.json").read_text())
+    assert manifest["complete"] and manifest["steps"] == 30
+    (world,) = manifest["worlds"]
+    assert world["seed"] == 3000 and len(world["files"]) == 2 and world["dt"] == pytest.approx(0.25)
+    assert {"lat0", "lon0"} <= set(world["georef"]) and world["camera"]["width"] == 128
+    trajs = list(GeneratedDataset(str(generated)).trajectories())
+    assert len(trajs) == 2
+    for t in trajs:
+        assert t.images.shape == (30, 96, 128, 3) and t.depth.shape == (30, 96, 128)
+        assert t.dt == pytest.approx(0.25) and t.georef is not None
+        assert np.all(np.isfinite(t.gnss))
+        steps = np.linalg.norm(np.diff(t.positions, axis=0), axis=1)
+        assert steps.sum() > 3.0  # the explorer actually drives
+        assert steps.max() < 1.5 * 0.25 + 1e-6  # never faster than the top speed
+        assert t.images.std() > 5  # rendered, not blank
+    batch = SampleIndex(trajs).batch(np.arange(4))
+    assert batch["frames"].shape[1:] == (3, 96, 128) and "depth" in batch
+
+
+def test_generate_never_collides(generated):
+    for f in sorted(generated.glob("*.hdf5")):
+        assert not read_recon(f).collision.any()
+
+
+def test_resume_regenerates_only_missing_and_identically(generated, tmp_path):
+    files = sorted(generated.glob("*.hdf5"))
+    before = read_recon(files[1])
+    keep_mtime = files[0].stat().st_mtime_ns
+    files[1].unlink()
+    assert main(["data", "generate", "--out", str(generated), *ARGS]) == 0
+    assert files[0].stat().st_mtime_ns == keep_mtime  # finished work untouched
+    after = read_recon(files[1])
+    np.testing.assert_array_equal(after.position, before.position)
+    np.testing.assert_array_equal(after.latlong, before.latlong)
+    assert after.jpeg == before.jpeg
+    assert not list(generated.glob("*.partial"))
+
+
+def test_resume_with_other_arguments_refused(generated, capsys):
+    assert main(["data", "generate", "--out", str(generated), *ARGS[:2], "--steps", "31", *ARGS[4:]]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "manifest.json" in err and "steps" in err and "\n" not in err
+
+
+def test_inspect_summary(generated, capsys):
+    assert main(["data", "inspect", str(generated)]) == 0
+    out = capsys.readouterr().out
+    assert "trajectories 2 usable" in out and "frames       60 usable of 60" in out
+    assert "gnss         60/60 valid" in out and "problems     0" in out
+
+
+def test_inspect_lists_problems_one_per_line(tmp_path, capsys):
+    from hybridnav.data.recon import write_recon
+    from hybridnav.data.synthetic import drive, synthetic_record
+
+    rec = synthetic_record(*drive(20, 1.0, 0.0), width=32, height=24)
+    rec.latlong[5] = np.nan
+    write_recon(tmp_path / "a.hdf5", rec)
+    (tmp_path / "b.hdf5").write_bytes(b"junk")
+    assert main(["data", "inspect", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    problems = [line for line in out.splitlines() if line.startswith("  - ")]
+    assert len(problems) == 2
+    assert any("b.hdf5" in p for p in problems) and any("a.hdf5" in p and "gps/latlong" in p for p in problems)
+    assert "gnss         19/20 valid" in out
+
+
+def test_inspect_empty_directory_is_one_line_error(tmp_path, capsys):
+    assert main(["data", "inspect", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(tmp_path) in err and "\n" not in err
