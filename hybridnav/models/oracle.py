@@ -1,0 +1,48 @@
+"""`ground-truth` global model: the world's true cost as a probability map, the ablation upper bound.
+
+It answers "how good could navigation be with a perfect GBPM", so it reads the simulator's cost
+grid instead of the overhead image: probability = 1 − cost, lethal cells (cost 1) get 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import GlobalModel, World
+from hybridnav.types import RasterMap
+
+
+def cost_to_probability(cost: np.ndarray, where: str) -> np.ndarray:
+    """1 − cost, clipped to [0, 1] so costs ≥ 1 (lethal) map to exactly 0; NaN is refused."""
+    cost = np.asarray(cost, dtype=np.float32)
+    if cost.ndim != 2:
+        raise HybridnavError(f"{where}: cost grid must be 2-D (H, W), got shape {cost.shape}")
+    if not np.isfinite(cost).all():
+        raise HybridnavError(f"{where}: cost grid has NaN or inf cells; the world must give costs in [0, 1]")
+    return np.clip(1.0 - cost, 0.0, 1.0)
+
+
+class GroundTruthGlobalModel(GlobalModel):
+    """Reads `world.cost_grid()` in observe_world; predict returns it on the overhead map's grid."""
+
+    def __init__(self) -> None:
+        self._truth: RasterMap | None = None
+
+    def observe_world(self, world: World) -> None:
+        cost = world.cost_grid()
+        self._truth = cost.with_data(cost_to_probability(cost.data, "global_model 'ground-truth'"))
+
+    def predict(self, overhead: RasterMap) -> RasterMap:
+        if self._truth is None:
+            raise HybridnavError("global_model 'ground-truth': predict() was called before observe_world(world); "
+                                 "the oracle reads the true cost from the world, so call observe_world once per episode")
+        truth = self._truth
+        if (truth.shape, truth.resolution, truth.x_min, truth.y_max) == (overhead.shape, overhead.resolution,
+                                                                         overhead.x_min, overhead.y_max):
+            return overhead.with_data(truth.data.copy())
+        # Different grids (e.g. a deliberately misregistered or resampled overhead map): give the truth
+        # at the world positions the overhead grid claims; off the known world counts as untraversable.
+        rows, cols = np.indices(overhead.shape)
+        xy = overhead.pixel_to_world(np.stack([rows, cols], axis=-1))
+        return overhead.with_data(truth.sample(xy, outside=0.0).astype(np.float32))

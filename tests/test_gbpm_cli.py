@@ -1,0 +1,77 @@
+"""`hybridnav gbpm predict`: outputs keep the georeference; bad input is one line, no traceback."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from hybridnav.cli.main import main
+from hybridnav.data.gbpm_tiles import read_grid_json, write_raster_png
+from hybridnav.models.gbpm import GBPM
+from hybridnav.train.checkpoint import save_checkpoint
+from hybridnav.types import GeoReference, RasterMap
+
+
+@pytest.fixture()
+def checkpoint(tmp_path):
+    torch.manual_seed(0)
+    out = tmp_path / "ckpt"
+    save_checkpoint(out, GBPM(base_width=4, depth=2), "gbpm", kind="network", trainer={"epoch": 1})
+    return out
+
+
+def _map(tmp_path, with_sidecar=True):
+    rgb = (np.random.default_rng(0).random((37, 53, 3)) * 255).astype(np.uint8)
+    png = tmp_path / "site.png"
+    raster = RasterMap(rgb, 0.25, -6.0, 4.5, GeoReference(37.9, -122.3))
+    write_raster_png(png, raster, {})
+    if not with_sidecar:
+        png.with_suffix(".json").unlink()
+    return png
+
+
+def test_predict_writes_png_npy_and_georef(tmp_path, checkpoint):
+    png = _map(tmp_path)
+    out = tmp_path / "out"
+    rc = main(["gbpm", "predict", str(png), "--out", str(out), "--checkpoint", str(checkpoint),
+               "--tile", "32", "--overlap", "8", "--device", "cpu"])
+    assert rc == 0
+    prob = np.load(out / "site_gbpm.npy")
+    assert prob.shape == (37, 53) and prob.dtype == np.float32 and 0 <= prob.min() and prob.max() <= 1
+    img = cv2.imread(str(out / "site_gbpm.png"), cv2.IMREAD_UNCHANGED)
+    assert img.shape == (37, 53) and np.abs(img / 255.0 - prob).max() <= 0.5 / 255 + 1e-6
+    meta, res, x0, y1, georef = read_grid_json(out / "site_gbpm.json")
+    assert (res, x0, y1, georef) == (0.25, -6.0, 4.5, GeoReference(37.9, -122.3))
+    assert meta["checkpoint"] == str(checkpoint)
+
+
+def test_predict_with_explicit_grid_flags(tmp_path, checkpoint):
+    png = _map(tmp_path, with_sidecar=False)
+    out = tmp_path / "out"
+    assert main(["gbpm", "predict", str(png), "--out", str(out), "--checkpoint", str(checkpoint), "--tile", "32",
+                 "--overlap", "8", "--resolution", "0.5", "--x-min", "10", "--y-max", "20"]) == 0
+    meta = json.loads((out / "site_gbpm.json").read_text())
+    assert (meta["resolution"], meta["x_min"], meta["y_max"], meta["georef"]) == (0.5, 10.0, 20.0, None)
+
+
+@pytest.mark.parametrize("case, message", [
+    ("garbage", "not a readable image"),
+    ("no-georef", "no georeference"),
+    ("half-flags", "go together"),
+    ("no-checkpoint", "no such directory"),
+    ("bad-tile", "key 'tile'"),
+])
+def test_predict_errors_are_one_line(tmp_path, checkpoint, capsys, case, message):
+    png = _map(tmp_path, with_sidecar=case != "no-georef")
+    if case == "garbage":
+        png.write_bytes(b"\x89PNG truncated")
+    args = ["gbpm", "predict", str(png), "--out", str(tmp_path / "out"),
+            "--checkpoint", str(tmp_path / "nope" if case == "no-checkpoint" else checkpoint),
+            "--tile", "30" if case == "bad-tile" else "32", "--overlap", "8"]
+    if case == "half-flags":
+        args += ["--resolution", "0.5"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and "Traceback" not in err

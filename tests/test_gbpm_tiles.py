@@ -1,0 +1,177 @@
+"""GBPM training data: coverage-mask rasterisation, tile sampling, augmentation, splits, data-dir loading."""
+
+import json
+
+import numpy as np
+import pytest
+
+from hybridnav.data.gbpm_tiles import (
+    OVERHEAD_DIR, CoverageWorld, GBPMTiles, _augment, coverage_mask, load_coverage_worlds, write_raster_png,
+)
+from hybridnav.data.generate import MANIFEST
+from hybridnav.data.recon import write_recon
+from hybridnav.data.synthetic import synthetic_record
+from hybridnav.errors import HybridnavError
+from hybridnav.types import GeoReference, RasterMap
+
+
+def _grid(h, w, res, x_min=0.0, y_max=None):
+    return RasterMap(np.zeros((h, w)), res, x_min, h * res if y_max is None else y_max)
+
+
+def _centre(grid, r, c):
+    return grid.pixel_to_world(np.array([r, c]))
+
+
+# ---------------------------------------------------------------------------------------------- coverage mask
+
+def test_straight_segment_marks_a_band_with_round_caps():
+    """Half-width 3 cells: 7 rows along the segment, plus caps of 5, 5 and 1 cells at each end."""
+    g = _grid(40, 60, 0.1)
+    a, b = _centre(g, 20, 10), _centre(g, 20, 40)
+    mask = coverage_mask(g, [np.stack([a, b])], half_width=0.3)
+    expected = np.zeros_like(mask)
+    expected[17:24, 10:41] = True
+    for k, half_rows in ((1, 2), (2, 2), (3, 0)):  # cells with k² + dr² ≤ 9
+        expected[20 - half_rows:21 + half_rows, 10 - k] = True
+        expected[20 - half_rows:21 + half_rows, 40 + k] = True
+    assert mask.sum() == 7 * 31 + 2 * (5 + 5 + 1)
+    assert np.array_equal(mask, expected)
+
+
+def test_segments_are_rasterised_between_sparse_points_and_stay_connected_when_coarse():
+    g = _grid(50, 50, 1.0)
+    pts = np.array([[2.5, 2.5], [47.5, 30.5]])  # 2 points far apart, robot narrower than a cell
+    mask = coverage_mask(g, [pts], half_width=0.2, max_segment=100.0)
+    line = np.linspace(pts[0], pts[1], 400)
+    rc = np.floor(g.world_to_pixel(line)).astype(int)
+    assert mask[rc[:, 0], rc[:, 1]].all()  # every cell the centre line crosses
+    # 8-connected: every marked cell column has marked cells, without gaps, from start to end.
+    cols = np.flatnonzero(mask.any(axis=0))
+    assert np.array_equal(cols, np.arange(cols.min(), cols.max() + 1))
+    assert mask.sum() < 3 * 46  # a thin line, not a blob
+
+
+def test_nan_rows_and_jumps_are_not_bridged():
+    g = _grid(20, 100, 0.5)
+    y = _centre(g, 10, 0)[1]
+    pts = np.array([[5.0, y], [6.0, y], [np.nan, np.nan], [20.0, y], [45.0, y]])
+    mask = coverage_mask(g, [pts], half_width=0.5, max_segment=5.0)
+    row = mask[10]
+    assert row[int(5.5 / 0.5)] and row[int(20.0 / 0.5)] and row[int(45.0 / 0.5)]  # every point is marked
+    assert not row[int(13.0 / 0.5)]  # across the NaN gap
+    assert not row[int(32.0 / 0.5)]  # across the 25 m jump
+    assert coverage_mask(g, [], 0.3).sum() == 0
+    off = coverage_mask(g, [np.array([[-100.0, -100.0], [-90.0, -100.0]])], 0.3)  # off the map: nothing, no error
+    assert off.sum() == 0
+
+
+# ---------------------------------------------------------------------------------------------- tiles
+
+def _column_world(name="w", h=64, w=96, seed=0):
+    """Image red channel = 'driven' label, green channel encodes the column (to see where tiles come from)."""
+    rng = np.random.default_rng(seed)
+    mask = rng.random((h, w)) < 0.1
+    img = np.zeros((h, w, 3), np.uint8)
+    img[..., 0] = np.where(mask, 255, 0)
+    img[..., 1] = np.arange(w)[None, :]
+    img[..., 2] = rng.integers(0, 255, (h, w))
+    return CoverageWorld(name, RasterMap(img, 0.5, 0.0, h * 0.5), mask)
+
+
+def test_train_batches_are_deterministic_per_epoch_and_seed():
+    data = GBPMTiles.from_worlds([_column_world()], tile=16, tiles_per_epoch=10)
+    a = list(data.train_batches(3, 4, seed=7))
+    b = list(data.train_batches(3, 4, seed=7))
+    c = list(data.train_batches(4, 4, seed=7))
+    assert len(a) == data.num_train_batches(4) == 3
+    assert a[0]["image"].shape == (4, 3, 16, 16) and a[-1]["mask"].shape == (2, 1, 16, 16)
+    assert all((x["image"] == y["image"]).all() and (x["mask"] == y["mask"]).all() for x, y in zip(a, b))
+    assert not all((x["image"] == y["image"]).all() for x, y in zip(a, c))
+    assert 0.0 <= float(a[0]["image"].min()) and float(a[0]["image"].max()) <= 1.0
+    assert set(np.unique(a[0]["mask"].numpy())) <= {0.0, 1.0}
+
+
+def test_augmentation_moves_image_and_mask_together():
+    img = np.arange(5 * 7 * 3).reshape(5, 7, 3)
+    mask = np.zeros((5, 7), bool)
+    mask[0, 1] = True
+    seen = set()
+    for k in range(4):
+        for flip in (False, True):
+            im2, m2 = _augment(img, mask, k, flip)
+            r, c = np.argwhere(m2)[0]
+            assert np.array_equal(im2[r, c], img[0, 1])  # the labelled pixel kept its label
+            seen.add(im2.tobytes())
+    assert len(seen) == 8  # all eight symmetries are distinct
+    data = GBPMTiles.from_worlds([_column_world()], tile=16, tiles_per_epoch=32)
+    for batch in data.train_batches(0, 32, seed=1):
+        red = batch["image"][:, 0:1] > 0.5
+        assert (red == (batch["mask"] > 0.5)).all()
+
+
+def test_single_world_holds_out_its_eastern_strip():
+    data = GBPMTiles.from_worlds([_column_world(w=100)], tile=16, tiles_per_epoch=64, test_fraction=0.2,
+                                 augment=False)
+    cut = 80
+    for batch in data.train_batches(0, 64, seed=0):
+        cols = np.round(batch["image"][:, 1].numpy() * 255)
+        assert cols.max() < cut  # no training pixel from the held-out strip
+    test = list(data.test_batches(8))
+    cols = np.concatenate([np.round(b["image"][:, 1].numpy() * 255).ravel() for b in test])
+    assert cols.min() >= cut and set(range(cut, 100)) <= set(cols.astype(int).tolist())  # the strip is covered
+
+
+def test_several_worlds_hold_out_whole_worlds_and_bias_towards_driven_cells():
+    worlds = [_column_world(f"w{i}", seed=i) for i in range(4)]
+    data = GBPMTiles.from_worlds(worlds, tile=16, tiles_per_epoch=40, test_fraction=0.25, foreground_fraction=1.0)
+    assert [worlds[r.world].name for r in data.test_regions] == ["w3"]
+    assert len(data.test_tiles()) == 4 * 6
+    for batch in data.train_batches(0, 40, seed=0):
+        assert (batch["mask"].flatten(1).sum(1) > 0).all()  # every tile shows driven ground
+    with pytest.raises(HybridnavError, match="smaller than the tile"):
+        GBPMTiles.from_worlds([_column_world(w=100)], tile=32, test_fraction=0.2)
+
+
+# ---------------------------------------------------------------------------------------------- data dir
+
+def _generated_dir(tmp_path, seeds=(1000, 1001)):
+    """A data dir in `hybridnav data generate`'s layout with user-supplied overhead maps (no render)."""
+    worlds = []
+    for seed in seeds:
+        ys = np.linspace(-8, 8, 30)
+        pos = np.stack([np.full_like(ys, 2.0 if seed % 2 else -2.0), ys], axis=1)
+        rec = synthetic_record(pos, np.full(len(ys), np.pi / 2), width=32, height=24)
+        rec.world_seed, rec.true_pose = seed, np.column_stack([pos, np.full(len(ys), np.pi / 2)])
+        write_recon(tmp_path / f"world{seed:06d}_traj000.hdf5", rec)
+        img = np.full((40, 40, 3), 100, np.uint8)
+        write_raster_png(tmp_path / OVERHEAD_DIR / f"world{seed:06d}.png",
+                         RasterMap(img, 0.5, -10.0, 10.0, GeoReference(37.9, -122.3)), {})
+        worlds.append({"seed": seed, "files": [f"world{seed:06d}_traj000.hdf5"]})
+    (tmp_path / MANIFEST).write_text(json.dumps({"format": "hybridnav-generated/1", "world": "mujoco-outdoor",
+                                                 "world_params": {}, "worlds": worlds, "complete": True}))
+    return tmp_path
+
+
+def test_load_coverage_worlds_from_a_generated_directory(tmp_path):
+    root = _generated_dir(tmp_path)
+    worlds = load_coverage_worlds(root, half_width=0.3)
+    assert [w.name.rsplit("/", 1)[1] for w in worlds] == ["world001000", "world001001"]
+    for w, x in zip(worlds, (-2.0, 2.0)):
+        assert w.overhead.georef == GeoReference(37.9, -122.3) and w.mask.shape == (40, 40)
+        cols = np.flatnonzero(w.mask.any(axis=0))
+        assert np.allclose(w.overhead.pixel_to_world(np.array([0, cols.mean()]))[0], x, atol=0.3)
+    data = GBPMTiles(root, tile=16, tiles_per_epoch=4, test_fraction=0.5)
+    assert len(data.train_regions) == 1 and len(data.test_regions) == 1
+
+
+def test_load_coverage_worlds_bad_inputs(tmp_path, caplog):
+    with pytest.raises(HybridnavError, match="manifest.json: missing"):
+        load_coverage_worlds(tmp_path)
+    root = _generated_dir(tmp_path)
+    (root / "world999999_traj000.hdf5").write_bytes(b"not hdf5 at all")
+    worlds = load_coverage_worlds(root)  # the bad file is skipped with a warning
+    assert len(worlds) == 2 and "not a readable HDF5 file" in caplog.text
+    (root / OVERHEAD_DIR / "world001000.json").write_text('{"resolution": "fine"}')
+    with pytest.raises(HybridnavError, match=r"world001000.json\[resolution\]"):
+        load_coverage_worlds(root)
