@@ -1,0 +1,148 @@
+"""MJCF for one layout: ground plane with a class texture, obstacles, the robot and its cameras.
+
+Geom groups decide who sees what: 0 ground, 1 obstacles, 2 canopies (hidden in the overhead
+render when occlusion is switched off), 3 the robot body (hidden from every camera, so the
+front image never shows the chassis and the overhead map never shows the robot).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hybridnav.sim.camera import FrontCameraSpec
+from hybridnav.sim.terrain import Ground, Layout
+
+GROUP_CANOPY = 2
+GROUP_ROBOT = 3
+ROBOT_HALF = (0.27, 0.22, 0.15)  # Jackal-sized box, centred 0.2 m above the ground
+ROBOT_Z = 0.2
+ROBOT_RADIUS = float(np.hypot(ROBOT_HALF[0], ROBOT_HALF[1]))
+OVERHEAD_HEIGHT = 60.0  # above every canopy
+EXTENT = 100.0  # fixed model extent, so near/far planes (relative to it) are known in metres
+NEAR_M, FAR_M = 0.03, 400.0
+
+# Base colours per ground class (RGB in [0, 1]); texels get multiplicative noise around them.
+GROUND_RGB = np.array([
+    [0.33, 0.52, 0.22],  # grass
+    [0.58, 0.46, 0.32],  # dirt path
+    [0.62, 0.61, 0.57],  # gravel path
+    [0.60, 0.62, 0.30],  # tall grass
+    [0.32, 0.24, 0.16],  # mud
+])
+
+
+@dataclass(frozen=True)
+class SceneOptions:
+    camera: FrontCameraSpec
+    timestep: float
+    shadows: bool
+    offscreen_px: int  # square offscreen framebuffer, large enough for every render
+
+
+def ground_texture(layout: Layout) -> np.ndarray:
+    """(N, N, 3) uint8 ground image, row 0 = north edge, exactly the class raster's grid.
+
+    Fine per-texel grain and a low-frequency brightness field make the ground read as
+    natural surface rather than flat colour, while each class keeps a distinct hue.
+    """
+    classes = layout.ground.data
+    n = classes.shape[0]
+    rng = np.random.default_rng([layout.seed, 0x6E0])
+    rgb = GROUND_RGB[classes].astype(np.float32)
+    grain = rng.normal(1.0, 0.07, (n, n)).astype(np.float32)
+    coarse = rng.normal(1.0, 0.08, (max(2, n // 80), max(2, n // 80))).astype(np.float32)
+    shade = cv2.resize(coarse, (n, n), interpolation=cv2.INTER_CUBIC)
+    tall = classes == Ground.TALL_GRASS
+    grain[tall] *= rng.normal(1.0, 0.12, int(tall.sum())).astype(np.float32)  # stalky, higher contrast
+    rgb *= (grain * shade)[..., None]
+    return np.clip(rgb * 255.0, 0, 255).astype(np.uint8)
+
+
+def _rgb(rng: np.random.Generator, base: tuple[float, float, float], jitter: float) -> str:
+    c = np.clip(np.array(base) * rng.uniform(1 - jitter, 1 + jitter, 3), 0, 1)
+    return f"{c[0]:.3f} {c[1]:.3f} {c[2]:.3f} 1"
+
+
+def _obstacles(layout: Layout) -> list[str]:
+    rng = np.random.default_rng([layout.seed, 0xC010])
+    out: list[str] = []
+    for i, t in enumerate(layout.trees):
+        out.append(f'<geom name="trunk_{i}" type="cylinder" size="{t.trunk_radius:.3f} {t.canopy_z / 2:.3f}" '
+                   f'pos="{t.x:.3f} {t.y:.3f} {t.canopy_z / 2:.3f}" rgba="{_rgb(rng, (0.36, 0.26, 0.17), 0.15)}"/>')
+        out.append(f'<geom name="canopy_{i}" type="ellipsoid" class="visual" group="{GROUP_CANOPY}" '
+                   f'size="{t.canopy_radius:.3f} {t.canopy_radius:.3f} {t.canopy_half_height:.3f}" '
+                   f'pos="{t.x:.3f} {t.y:.3f} {t.canopy_z:.3f}" rgba="{_rgb(rng, (0.16, 0.36, 0.13), 0.25)}"/>')
+    for i, b in enumerate(layout.bushes):
+        # Centred at the robot's mid-height so its horizontal section there is exactly `radius`,
+        # the footprint the cost grid and is_free use; the buried half is hidden by the ground.
+        half_z = max(b.height - ROBOT_Z, 0.3)
+        out.append(f'<geom name="bush_{i}" type="ellipsoid" size="{b.radius:.3f} {b.radius:.3f} {half_z:.3f}" '
+                   f'pos="{b.x:.3f} {b.y:.3f} {ROBOT_Z}" rgba="{_rgb(rng, (0.22, 0.42, 0.16), 0.25)}"/>')
+    for i, k in enumerate(layout.blocks):
+        base = {"building": (0.72, 0.68, 0.60), "wall": (0.55, 0.53, 0.50), "boundary": (0.45, 0.42, 0.38)}[k.kind]
+        out.append(f'<geom name="{k.kind}_{i}" type="box" size="{k.half_x:.3f} {k.half_y:.3f} {k.height / 2:.3f}" '
+                   f'pos="{k.x:.3f} {k.y:.3f} {k.height / 2:.3f}" euler="0 0 {k.yaw:.6f}" '
+                   f'rgba="{_rgb(rng, base, 0.1)}"/>')
+        if k.kind == "building":  # a distinct roof, as an overhead image shows it
+            roof = [(0.55, 0.25, 0.20), (0.35, 0.35, 0.38), (0.50, 0.45, 0.40)][int(rng.integers(3))]
+            out.append(f'<geom name="roof_{i}" type="box" class="visual" size="{k.half_x + 0.3:.3f} '
+                       f'{k.half_y + 0.3:.3f} 0.1" pos="{k.x:.3f} {k.y:.3f} {k.height + 0.1:.3f}" '
+                       f'euler="0 0 {k.yaw:.6f}" rgba="{_rgb(rng, roof, 0.1)}"/>')
+    return out
+
+
+def build_mjcf(layout: Layout, opts: SceneOptions) -> str:
+    half = layout.half
+    n_tex = layout.ground.data.shape[0]
+    # offsamples=0: with multisampling the depth read back is one sample's, 3/8 px off the pixel
+    # centre that the RGB average and the CameraModel refer to (a ~1-4 % ground-depth error).
+    shadow = 'shadowsize="4096" offsamples="0"' if opts.shadows else 'shadowsize="0" offsamples="0"'
+    cast = "true" if opts.shadows else "false"
+    body = "\n      ".join(_obstacles(layout))
+    rx, ry, rz = ROBOT_HALF
+    return f"""<mujoco model="outdoor_{layout.seed}">
+  <compiler angle="radian"/>
+  <option timestep="{opts.timestep:.6f}" gravity="0 0 0" integrator="implicitfast"/>
+  <statistic extent="{EXTENT}" center="0 0 0"/>
+  <visual>
+    <quality {shadow}/>
+    <global offwidth="{opts.offscreen_px}" offheight="{opts.offscreen_px}"/>
+    <map znear="{NEAR_M / EXTENT}" zfar="{FAR_M / EXTENT}"/>
+    <headlight ambient="0.25 0.25 0.25" diffuse="0.2 0.2 0.2" specular="0 0 0"/>
+  </visual>
+  <asset>
+    <texture name="ground" type="2d" builtin="flat" width="{n_tex}" height="{n_tex}" rgb1="0.3 0.5 0.2"/>
+    <material name="ground" texture="ground" texrepeat="1 1" texuniform="false" specular="0" shininess="0"/>
+    <material name="matte" specular="0" shininess="0" reflectance="0"/>
+  </asset>
+  <default>
+    <geom material="matte" contype="1" conaffinity="2" group="1" friction="0.3 0.005 0.0001"/>
+    <default class="visual"><geom contype="0" conaffinity="0"/></default>
+  </default>
+  <worldbody>
+    <light name="sun" directional="true" pos="0 0 100" dir="0.35 0.25 -1" diffuse="0.65 0.65 0.62"
+           specular="0 0 0" castshadow="{cast}"/>
+    <geom name="ground" type="plane" size="{half} {half} 1" material="ground" class="visual" group="0"/>
+    {body}
+    <body name="robot">
+      <joint name="slide_x" type="slide" axis="1 0 0"/>
+      <joint name="slide_y" type="slide" axis="0 1 0"/>
+      <joint name="yaw" type="hinge" axis="0 0 1"/>
+      <inertial pos="0 0 {ROBOT_Z}" mass="20" diaginertia="0.5 0.5 0.8"/>
+      <geom name="robot" type="box" size="{rx} {ry} {rz}" pos="0 0 {ROBOT_Z}" contype="2" conaffinity="1"
+            group="{GROUP_ROBOT}" rgba="0.2 0.2 0.2 1"/>
+      <camera name="front" {opts.camera.mjcf_attributes()}/>
+    </body>
+    <camera name="overhead" pos="0 0 {OVERHEAD_HEIGHT}" xyaxes="1 0 0 0 1 0" projection="orthographic"
+            fovy="10"/>
+  </worldbody>
+  <actuator>
+    <velocity name="vx" joint="slide_x" kv="400"/>
+    <velocity name="vy" joint="slide_y" kv="400"/>
+    <velocity name="wz" joint="yaw" kv="16"/>
+  </actuator>
+</mujoco>"""
+

@@ -1,0 +1,245 @@
+"""`mujoco-outdoor`: a procedurally generated outdoor world with a camera robot, GNSS and an overhead map.
+
+The robot is a planar body (slide x, slide y, hinge yaw) driven by velocity actuators, so
+obstacles stop it through real MuJoCo contacts and `info["collision"]` comes from those
+contacts. Rendering dominates the cost of a step, so the GL context is created on first use,
+`step(render=False)` skips the camera, and the overhead map and cost grid are computed once.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from hybridnav.errors import HybridnavError
+from hybridnav.geometry import wrap_angle
+from hybridnav.interfaces import World
+from hybridnav.sim.camera import FrontCameraSpec
+from hybridnav.sim.gnss import GnssSensor, world_georeference
+from hybridnav.sim.overhead import MAX_ORTHO_VIEW_M, ground_truth_cost, render_overhead, world_grid
+from hybridnav.sim.render import OffscreenRenderer
+from hybridnav.sim.scene import ROBOT_RADIUS, SceneOptions, build_mjcf, ground_texture
+from hybridnav.sim.terrain import GROUND_NAMES, Layout, generate_layout
+from hybridnav.types import Command, Observation, RasterMap
+
+PHYSICS_STEP = 0.01  # s; contacts with velocity actuators are stable and cheap at this step
+OVERHEAD_TILE_PX = 512
+
+
+class MujocoOutdoorWorld(World):
+    """Gymnasium-style outdoor world; see the module docstring for how motion and collisions work."""
+
+    def __init__(
+        self,
+        world_seed: int = 0,
+        size_m: float = 200.0,
+        image_width: int = 128,
+        image_height: int = 96,
+        dt: float = 0.1,
+        gnss_noise_m: float = 0.5,
+        overhead_resolution: float = 0.25,
+        misregistration_m: float = 0.0,
+        canopy_occlusion: bool = True,
+        max_speed: float = 1.5,
+        max_omega: float = 2.0,
+        hfov_deg: float = 100.0,
+        cull_distance_m: float = 35.0,
+        shadows: bool = False,
+    ) -> None:
+        _check_positive(size_m=size_m, dt=dt, overhead_resolution=overhead_resolution, max_speed=max_speed,
+                        max_omega=max_omega)
+        if not cull_distance_m > 0:  # inf is allowed: it switches culling off
+            raise HybridnavError(f"world parameter cull_distance_m = {cull_distance_m!r}: must be > 0 (inf disables culling)")
+        _check_nonnegative(gnss_noise_m=gnss_noise_m, misregistration_m=misregistration_m)
+        if size_m < 20.0:
+            raise HybridnavError(f"size_m = {size_m}: a world must be at least 20 m across; raise size_m")
+        if overhead_resolution * OVERHEAD_TILE_PX < 1.0 or overhead_resolution > MAX_ORTHO_VIEW_M / 4:
+            raise HybridnavError(f"overhead_resolution = {overhead_resolution}: use between "
+                                 f"{1.0 / OVERHEAD_TILE_PX:.4f} and {MAX_ORTHO_VIEW_M / 4} m/px")
+        self.world_seed = int(world_seed)
+        self.dt = float(dt)
+        self.max_speed = float(max_speed)
+        self.max_omega = float(max_omega)
+        self.gnss_noise_m = float(gnss_noise_m)
+        self.overhead_resolution = float(overhead_resolution)
+        self.canopy_occlusion = bool(canopy_occlusion)
+        self.cull_distance_m = float(cull_distance_m)
+        self.layout: Layout = generate_layout(self.world_seed, float(size_m))
+        self.georef = world_georeference(self.world_seed)
+        direction = np.random.default_rng([self.world_seed, 0x5417]).uniform(-math.pi, math.pi)
+        self.misregistration = float(misregistration_m) * np.array([math.cos(direction), math.sin(direction)])
+        spec = FrontCameraSpec(int(image_width), int(image_height), float(hfov_deg))
+        self.camera = spec.model()
+        self._sky = spec.sky_rows()
+        self._substeps = max(1, int(math.ceil(self.dt / PHYSICS_STEP - 1e-9)))
+        offscreen = max(OVERHEAD_TILE_PX, spec.width, spec.height)
+        xml = build_mjcf(self.layout, SceneOptions(spec, self.dt / self._substeps, bool(shadows), offscreen))
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        tex = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_TEXTURE, "ground")
+        texels = ground_texture(self.layout).reshape(-1)
+        self.model.tex_data[self.model.tex_adr[tex]:self.model.tex_adr[tex] + texels.size] = texels
+        self.data = mujoco.MjData(self.model)
+        self._robot_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "robot")
+        self._front_cam = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "front")
+        self._cullable = self._static_obstacle_geoms()
+        self._base_alpha = self.model.geom_rgba[:, 3].copy()
+        self._renderer: OffscreenRenderer | None = None
+        self._overhead: RasterMap | None = None
+        self._cost: RasterMap | None = None
+        self._episode_rng = np.random.default_rng([self.world_seed, 0xE915])
+        self._gnss = GnssSensor(self.georef, self.gnss_noise_m, np.random.default_rng([self.world_seed, 0]))
+        self._rgb = np.zeros((spec.height, spec.width, 3), dtype=np.uint8)
+        self._depth: np.ndarray | None = None
+
+    # ----------------------------------------------------------------- layout queries
+    def is_free(self, xy: np.ndarray, margin: float = ROBOT_RADIUS) -> np.ndarray:
+        """True where a robot centred at the point keeps `margin` from every obstacle."""
+        return self.layout.clearance(xy) > margin
+
+    def speed_factor(self, xy: np.ndarray) -> np.ndarray:
+        """Fraction of the commanded speed reached on the ground at each point."""
+        return self.layout.speed_factor(xy)
+
+    def sample_free_point(self, rng: np.random.Generator, margin: float = ROBOT_RADIUS + 0.3,
+                          region: tuple[float, float, float, float] | None = None,
+                          max_tries: int = 10_000) -> np.ndarray:
+        """A uniformly drawn free point, optionally inside region = (x_min, x_max, y_min, y_max)."""
+        h = self.layout.half - 1.0
+        x0, x1, y0, y1 = region if region is not None else (-h, h, -h, h)
+        for _ in range(max(1, max_tries // 256)):
+            pts = np.column_stack([rng.uniform(x0, x1, 256), rng.uniform(y0, y1, 256)])
+            ok = np.flatnonzero(self.is_free(pts, margin))
+            if len(ok):
+                return pts[ok[0]]
+        raise HybridnavError(f"sample_free_point region={region}: no free point found in {max_tries} tries; "
+                             "widen the region or lower the margin")
+
+    # ----------------------------------------------------------------- episode
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Observation, dict[str, Any]]:
+        if seed is not None:
+            self._episode_rng = np.random.default_rng([self.world_seed, 0xE915, int(seed)])
+        rng = self._episode_rng
+        self._gnss.rng = np.random.default_rng(rng.integers(2**63))
+        options = options or {}
+        unknown = set(options) - {"start"}
+        if unknown:
+            raise HybridnavError(f"reset options {sorted(unknown)}: unknown keys; the only option is 'start'")
+        if "start" in options:
+            start = np.asarray(options["start"], dtype=np.float64).reshape(-1)
+            if start.shape != (3,) or not np.all(np.isfinite(start)):
+                raise HybridnavError(f"reset options['start'] = {options['start']!r}: give a finite (x, y, yaw)")
+            if not self.is_free(start[:2]):
+                raise HybridnavError(f"reset options['start'] = {tuple(start)}: inside or touching an obstacle; "
+                                     "pick a point where world.is_free(xy) is True")
+        else:
+            xy = self.sample_free_point(rng)
+            start = np.array([xy[0], xy[1], rng.uniform(-math.pi, math.pi)])
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:3] = start
+        mujoco.mj_forward(self.model, self.data)
+        self._render_front()
+        return self._observation(), self._info(collision=False)
+
+    def step(self, command: Command, render: bool = True) -> tuple[Observation, dict[str, Any]]:
+        v, omega = float(command.v), float(command.omega)
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            raise HybridnavError(f"step command = {command}: v and omega must be finite; check the tracker output")
+        factor = float(self.speed_factor(self.data.qpos[:2]))
+        v = float(np.clip(v, -self.max_speed, self.max_speed)) * factor
+        omega = float(np.clip(omega, -self.max_omega, self.max_omega))
+        collision = False
+        for _ in range(self._substeps):
+            yaw = self.data.qpos[2]
+            self.data.ctrl[:] = (v * math.cos(yaw), v * math.sin(yaw), omega)
+            mujoco.mj_step(self.model, self.data)
+            collision = collision or self._robot_in_contact()
+        if render:
+            self._render_front()
+        return self._observation(), self._info(collision=collision, factor=factor)
+
+    @property
+    def pose(self) -> np.ndarray:
+        q = self.data.qpos
+        return np.array([q[0], q[1], float(wrap_angle(q[2]))])
+
+    # ----------------------------------------------------------------- maps
+    def overhead_map(self) -> RasterMap:
+        if self._overhead is None:
+            grid = world_grid(self.layout, self.overhead_resolution, self.georef)
+            self.model.geom_rgba[:, 3] = self._base_alpha
+            self._overhead = render_overhead(self._get_renderer(), self.model, self.data, grid,
+                                             self.misregistration, self.canopy_occlusion)
+        return self._overhead
+
+    def cost_grid(self) -> RasterMap:
+        if self._cost is None:
+            self._cost = ground_truth_cost(self.layout, world_grid(self.layout, self.overhead_resolution, self.georef))
+        return self._cost
+
+    def close(self) -> None:
+        """Free the GL context now rather than at garbage collection (matters in long sweeps)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ----------------------------------------------------------------- internals
+    def _static_obstacle_geoms(self) -> np.ndarray:
+        """World-body geoms other than the ground: the ones far-culling may hide from the front view."""
+        m = self.model
+        ids = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0 and m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
+        return np.array(ids, dtype=np.int64)
+
+    def _get_renderer(self) -> OffscreenRenderer:
+        if self._renderer is None:
+            self._renderer = OffscreenRenderer(self.model)
+        return self._renderer
+
+    def _render_front(self) -> None:
+        renderer = self._get_renderer()
+        cam_xy = self.data.cam_xpos[self._front_cam, :2]
+        ids = self._cullable
+        reach = np.hypot(*(self.model.geom_pos[ids, :2] - cam_xy).T) - self.model.geom_rbound[ids]
+        alpha = self._base_alpha.copy()
+        alpha[ids[reach > self.cull_distance_m]] = 0.0
+        self.model.geom_rgba[:, 3] = alpha
+        self._rgb, self._depth = renderer.render(self.data, self._front_cam, self.camera.width, self.camera.height,
+                                                 depth=True, sky=self._sky)
+
+    def _robot_in_contact(self) -> bool:
+        n = self.data.ncon
+        if n == 0:
+            return False
+        geoms = self.data.contact.geom[:n]
+        return bool(np.any(geoms == self._robot_geom))
+
+    def _observation(self) -> Observation:
+        pose = self.pose
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        qv = self.data.qvel
+        velocity = np.array([c * qv[0] + s * qv[1], qv[2]])
+        return Observation(rgb=self._rgb, pose=pose, gnss=self._gnss.fix(pose[:2]), time=float(self.data.time),
+                           depth=self._depth, velocity=velocity)
+
+    def _info(self, collision: bool, factor: float | None = None) -> dict[str, Any]:
+        pose = self.pose
+        if factor is None:
+            factor = float(self.speed_factor(pose[:2]))
+        terrain = GROUND_NAMES[int(self.layout.ground_class(pose[:2]))]
+        return {"true_pose": pose, "collision": collision, "time": float(self.data.time),
+                "speed_factor": factor, "terrain": terrain}
+
+
+def _check_positive(**values: float) -> None:
+    for key, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise HybridnavError(f"world parameter {key} = {value!r}: must be a finite number > 0")
+
+
+def _check_nonnegative(**values: float) -> None:
+    for key, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise HybridnavError(f"world parameter {key} = {value!r}: must be a finite number >= 0")
+
