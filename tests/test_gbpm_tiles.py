@@ -1,6 +1,7 @@
 """GBPM training data: coverage-mask rasterisation, tile sampling, augmentation, splits, data-dir loading."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -175,3 +176,27 @@ def test_load_coverage_worlds_bad_inputs(tmp_path, caplog):
     (root / OVERHEAD_DIR / "world001000.json").write_text('{"resolution": "fine"}')
     with pytest.raises(HybridnavError, match=r"world001000.json\[resolution\]"):
         load_coverage_worlds(root)
+
+
+def test_render_overhead_from_world_seed_and_check_it_against_the_trajectories(tmp_path):
+    """Real generator + real world (20 m, 20 frames): the overhead is rendered once, cached, and refused
+    when the recorded positions run over obstacles (a wrong world seed)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from hybridnav.cli.main import main
+
+    assert main(["data", "generate", "--out", str(tmp_path), "--worlds", "1", "--steps", "20", "--seed", "5",
+                 "--world-param", "size_m=20"]) == 0
+    (world,) = load_coverage_worlds(tmp_path)
+    assert world.overhead.data.shape == (80, 80, 3) and world.overhead.data.std() > 5  # rendered, not blank
+    assert world.mask.sum() > 10
+    meta = json.loads((tmp_path / OVERHEAD_DIR / "world005000.json").read_text())
+    assert meta["world_seed"] == 5000 and meta["lethal_fraction"] == 0.0
+    assert GBPMTiles(tmp_path, tile=16, tiles_per_epoch=2).num_train_batches(2) == 1
+    # A trajectory recorded off the world's ground cannot come from this world.
+    far = np.full((20, 2), 50.0)
+    rec = synthetic_record(far, np.zeros(20), width=32, height=24)
+    rec.world_seed = 5000
+    write_recon(tmp_path / "world005000_traj001.hdf5", rec)
+    (tmp_path / OVERHEAD_DIR / "world005000.png").unlink()
+    with pytest.raises(HybridnavError, match="lie on obstacles"):
+        load_coverage_worlds(tmp_path)
