@@ -292,3 +292,9 @@ def test_cli_world_render_writes_pngs(tmp_path, capsys):
     for name in ("front_rgb.png", "depth.png", "overhead.png", "cost_grid.png", "depth.npy"):
         assert (tmp_path / name).stat().st_size > 0
     assert "overhead.png" in capsys.readouterr().out
+
+
+def test_step_before_reset_is_an_error():
+    w = MujocoOutdoorWorld(world_seed=0, size_m=SIZE)
+    with pytest.raises(HybridnavError, match="reset"):
+        w.step(Command(1.0, 0.0))

@@ -8,6 +8,7 @@ culling, so the front view hides far geoms by zeroing their alpha (mjv skips the
 from __future__ import annotations
 
 import os
+import sys
 
 import mujoco
 import numpy as np
@@ -42,16 +43,19 @@ class OffscreenRenderer:
         self._far = model.vis.map.zfar * EXTENT
 
     def render(self, data: mujoco.MjData, camera_id: int, width: int, height: int, depth: bool = False,
-               canopies: bool = True, sky: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+               canopies: bool = True, sky: np.ndarray | None = None,
+               haze: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """(H, W, 3) uint8 image and, if asked, (H, W) float32 z-depth in metres (inf where sky).
 
-        `sky` (H, 3) uint8 is a colour per image row for pixels where nothing was drawn.
+        `sky` (H, 3) uint8 is a colour per image row for pixels where nothing was drawn; `haze`
+        turns on the model's distance fog (visual/map fogstart..fogend).
         """
         self._gl.make_current()
         self._camera.fixedcamid = camera_id
         self._option.geomgroup[GROUP_CANOPY] = 1 if canopies else 0
         mujoco.mjv_updateScene(self.model, data, self._option, None, self._camera,
                                mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = int(haze)
         rect = mujoco.MjrRect(0, 0, width, height)
         mujoco.mjr_render(rect, self._scene, self._ctx)
         rgb = np.empty((height, width, 3), dtype=np.uint8)
@@ -76,8 +80,13 @@ class OffscreenRenderer:
         return metric.astype(np.float32)
 
     def close(self) -> None:
-        if self._gl is not None:
+        """Free GL resources with the context current (MjrContext must go before its context)."""
+        if getattr(self, "_gl", None) is not None:
             self._gl.make_current()
             self._ctx.free()
             self._gl.free()
             self._gl = None
+
+    def __del__(self) -> None:
+        if not sys.is_finalizing():  # at exit EGL is already torn down; the OS reclaims everything
+            self.close()

@@ -23,6 +23,7 @@ ROBOT_RADIUS = float(np.hypot(ROBOT_HALF[0], ROBOT_HALF[1]))
 OVERHEAD_HEIGHT = 60.0  # above every canopy
 EXTENT = 100.0  # fixed model extent, so near/far planes (relative to it) are known in metres
 NEAR_M, FAR_M = 0.03, 400.0
+HAZE_RGB = "0.92 0.94 0.96"  # matches the horizon colour of the painted sky
 
 # Base colours per ground class (RGB in [0, 1]); texels get multiplicative noise around them.
 GROUND_RGB = np.array([
@@ -40,6 +41,7 @@ class SceneOptions:
     timestep: float
     shadows: bool
     offscreen_px: int  # square offscreen framebuffer, large enough for every render
+    haze_m: tuple[float, float] | None  # distance fog (start, end) for the front view, None for none
 
 
 def ground_texture(layout: Layout) -> np.ndarray:
@@ -103,6 +105,7 @@ def build_mjcf(layout: Layout, opts: SceneOptions) -> str:
     cast = "true" if opts.shadows else "false"
     body = "\n      ".join(_obstacles(layout))
     rx, ry, rz = ROBOT_HALF
+    fog = opts.haze_m or (FAR_M, FAR_M)
     return f"""<mujoco model="outdoor_{layout.seed}">
   <compiler angle="radian"/>
   <option timestep="{opts.timestep:.6f}" gravity="0 0 0" integrator="implicitfast"/>
@@ -110,7 +113,8 @@ def build_mjcf(layout: Layout, opts: SceneOptions) -> str:
   <visual>
     <quality {shadow}/>
     <global offwidth="{opts.offscreen_px}" offheight="{opts.offscreen_px}"/>
-    <map znear="{NEAR_M / EXTENT}" zfar="{FAR_M / EXTENT}"/>
+    <map znear="{NEAR_M / EXTENT}" zfar="{FAR_M / EXTENT}" fogstart="{fog[0] / EXTENT}" fogend="{fog[1] / EXTENT}"/>
+    <rgba fog="{HAZE_RGB} 1"/>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.2 0.2 0.2" specular="0 0 0"/>
   </visual>
   <asset>

@@ -76,7 +76,9 @@ class MujocoOutdoorWorld(World):
         self._sky = spec.sky_rows()
         self._substeps = max(1, int(math.ceil(self.dt / PHYSICS_STEP - 1e-9)))
         offscreen = max(OVERHEAD_TILE_PX, spec.width, spec.height)
-        xml = build_mjcf(self.layout, SceneOptions(spec, self.dt / self._substeps, bool(shadows), offscreen))
+        # Haze from 60 % of the cull distance to it, so culled geoms fade out rather than pop.
+        haze = (0.6 * self.cull_distance_m, self.cull_distance_m) if math.isfinite(self.cull_distance_m) else None
+        xml = build_mjcf(self.layout, SceneOptions(spec, self.dt / self._substeps, bool(shadows), offscreen, haze))
         self.model = mujoco.MjModel.from_xml_string(xml)
         tex = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_TEXTURE, "ground")
         texels = ground_texture(self.layout).reshape(-1)
@@ -93,6 +95,7 @@ class MujocoOutdoorWorld(World):
         self._gnss = GnssSensor(self.georef, self.gnss_noise_m, np.random.default_rng([self.world_seed, 0]))
         self._rgb = np.zeros((spec.height, spec.width, 3), dtype=np.uint8)
         self._depth: np.ndarray | None = None
+        self._started = False
 
     # ----------------------------------------------------------------- layout queries
     def is_free(self, xy: np.ndarray, margin: float = ROBOT_RADIUS) -> np.ndarray:
@@ -137,6 +140,7 @@ class MujocoOutdoorWorld(World):
         else:
             xy = self.sample_free_point(rng)
             start = np.array([xy[0], xy[1], rng.uniform(-math.pi, math.pi)])
+        self._started = True
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:3] = start
         mujoco.mj_forward(self.model, self.data)
@@ -144,6 +148,8 @@ class MujocoOutdoorWorld(World):
         return self._observation(), self._info(collision=False)
 
     def step(self, command: Command, render: bool = True) -> tuple[Observation, dict[str, Any]]:
+        if not self._started:
+            raise HybridnavError("world.step called before world.reset; call reset(seed=...) first")
         v, omega = float(command.v), float(command.omega)
         if not (math.isfinite(v) and math.isfinite(omega)):
             raise HybridnavError(f"step command = {command}: v and omega must be finite; check the tracker output")
@@ -206,7 +212,7 @@ class MujocoOutdoorWorld(World):
         alpha[ids[reach > self.cull_distance_m]] = 0.0
         self.model.geom_rgba[:, 3] = alpha
         self._rgb, self._depth = renderer.render(self.data, self._front_cam, self.camera.width, self.camera.height,
-                                                 depth=True, sky=self._sky)
+                                                 depth=True, sky=self._sky, haze=True)
 
     def _robot_in_contact(self) -> bool:
         n = self.data.ncon
