@@ -43,8 +43,12 @@ class GenerateConfig:
                 "world_params": self.world_params, "trajectories_per_world": self.trajectories_per_world}
 
 
+WORLDS_PER_SEED = 1000
+
+
 def world_seed(seed: int, index: int) -> int:
-    return seed * 1000 + index
+    """Distinct across seeds for index < WORLDS_PER_SEED, and readable in file names."""
+    return seed * WORLDS_PER_SEED + index
 
 
 def trajectory_file(world_seed_: int, j: int) -> str:
@@ -70,6 +74,9 @@ def generate(cfg: GenerateConfig, make_world: Callable[[int], World]) -> dict[st
     """Generate (or finish generating) the dataset; make_world(world_seed) builds one world. Returns the manifest."""
     if cfg.worlds < 1 or cfg.steps < 1 or cfg.trajectories_per_world < 1:
         raise HybridnavError("--worlds, --steps and --trajectories-per-world must all be at least 1")
+    if cfg.worlds > WORLDS_PER_SEED:
+        raise HybridnavError(f"--worlds {cfg.worlds}: at most {WORLDS_PER_SEED} per --seed (world seeds are "
+                             f"seed*{WORLDS_PER_SEED} + i); generate more under another --seed into another --out")
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out) or {**cfg.key(), "worlds": [], "complete": False}
@@ -102,7 +109,8 @@ def generate(cfg: GenerateConfig, make_world: Callable[[int], World]) -> dict[st
                 manifest["worlds"] = [done[s] for s in sorted(done)]
                 _write_manifest(out, manifest)
     manifest["worlds"] = [done[s] for s in sorted(done)]
-    manifest["complete"] = all((out / f).is_file() for w in manifest["worlds"] for f in w["files"]) and \
-        len(manifest["worlds"]) == cfg.worlds
+    wanted = {world_seed(cfg.seed, i) for i in range(cfg.worlds)}
+    manifest["complete"] = wanted <= set(done) and all(
+        (out / f).is_file() for w in manifest["worlds"] for f in w["files"])
     _write_manifest(out, manifest)
     return manifest

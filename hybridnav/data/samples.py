@@ -11,7 +11,9 @@ Per sample at trajectory frame t:
   with probability `negative_prob` a negative: a random frame of ANOTHER trajectory, labelled
   max_distance (ViNT's negative mining);
 - the goal's GNSS offset in the robot frame, computed from the lat/lon fixes (so GNSS noise
-  reaches the label as it would on a robot), never from ground-truth positions.
+  reaches the label as it would on a robot), never from ground-truth positions. For negatives it
+  is still the true offset between the two fixes (possibly kilometres, across worlds); it is no
+  navigation target, so losses mask it with ~negative.
 
 Trajectories with a georeference (ours) carry positions in local ENU, so odometry yaw is already
 an ENU heading. Real RECON odometry has an arbitrary rotation against ENU; it is estimated per
