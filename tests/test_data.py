@@ -301,3 +301,9 @@ def test_truncated_pickle(tmp_path):
     with pytest.raises(HybridnavError) as e:
         safe_load_pickle(path)
     one_line_error(e, "traj_data.pkl")
+
+
+def test_max_files_reads_a_sorted_subset(tmp_path):
+    for name in ("b", "a", "c"):
+        write(tmp_path / f"{name}.hdf5", 6)
+    assert [t.name for t in ReconDataset(str(tmp_path), max_files=2).trajectories()] == ["a", "b"]

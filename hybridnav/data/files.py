@@ -9,8 +9,10 @@ from pathlib import Path
 
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import Trajectory
+from hybridnav.progress import progress
 
 log = logging.getLogger(__name__)
+PROGRESS_MIN_UNITS = 50  # below this, reading is quick and a bar would be noise
 
 PARTIAL_SUFFIX = ".partial"
 
@@ -50,7 +52,8 @@ def usable_trajectories(units: Sequence[Path], load: Callable[[Path], list[Traje
     (or `nothing_usable`) is raised, so an all-bad dataset never looks like an empty one.
     """
     first_problem, yielded = None, 0
-    for unit in units:
+    many = len(units) > PROGRESS_MIN_UNITS
+    for unit in progress(units, desc=f"read {Path(units[0]).parent.name}", total=len(units)) if many else units:
         try:
             pieces = load(unit)
         except HybridnavError as exc:

@@ -20,7 +20,8 @@ log = logging.getLogger(__name__)
 class GeneratedDataset(ReconDataset):
     """`hybridnav data generate` output; every file must carry depth and the camera model."""
 
-    def __init__(self, path: str, image_width: int = 128, image_height: int = 96, min_frames: int = 2) -> None:
+    def __init__(self, path: str, image_width: int = 128, image_height: int = 96, min_frames: int = 2,
+                 max_files: int = 0) -> None:
         root = Path(path)
         manifest = read_manifest(root) if root.is_dir() else None
         if manifest is None:
@@ -30,7 +31,7 @@ class GeneratedDataset(ReconDataset):
             log.warning("%s: generation did not finish; rerun the same `hybridnav data generate` to complete it",
                         root / MANIFEST)
         self.manifest = manifest
-        super().__init__(path, image_width, image_height, min_frames)
+        super().__init__(path, image_width, image_height, min_frames, max_files)
 
     def load(self, file: Path) -> list[Trajectory]:
         rec = read_recon(file)

@@ -251,12 +251,16 @@ class ReconDataset(Dataset):
 
     patterns: tuple[str, ...] = ("*.hdf5", "*.h5")
 
-    def __init__(self, path: str, image_width: int = 128, image_height: int = 96, min_frames: int = 2) -> None:
+    def __init__(self, path: str, image_width: int = 128, image_height: int = 96, min_frames: int = 2,
+                 max_files: int = 0) -> None:
+        """max_files > 0 reads only the first files in sorted order (a RECON subset that fits in memory)."""
         self.path = Path(path)
         self.image_width = image_width
         self.image_height = image_height
         self.min_frames = max(1, min_frames)
         self.files = dataset_files(self.path, self.patterns, "RECON .hdf5")
+        if max_files > 0:
+            self.files = self.files[:max_files]
 
     def _name(self, file: Path) -> str:
         root = self.path if self.path.is_dir() else file.parent

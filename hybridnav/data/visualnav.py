@@ -107,7 +107,8 @@ class VisualNavDataset(Dataset):
     """
 
     def __init__(self, path: str, image_width: int = 128, image_height: int = 96, min_frames: int = 2,
-                 dt: float = RECON_DT, lat0: float = 37.915, lon0: float = -122.334) -> None:
+                 dt: float = RECON_DT, lat0: float = 37.915, lon0: float = -122.334, max_files: int = 0) -> None:
+        """max_files > 0 reads only the first trajectory folders in sorted order."""
         self.path = Path(path)
         self.image_width = image_width
         self.image_height = image_height
@@ -120,6 +121,8 @@ class VisualNavDataset(Dataset):
         if not self.dirs:
             raise HybridnavError(f"{self.path}: no <traj>/{TRAJ_FILE} under this directory; pass a "
                                  "visualnav-transformer processed dataset folder")
+        if max_files > 0:
+            self.dirs = self.dirs[:max_files]
         log.warning("%s: visualnav format has no GNSS; fixes are derived from odometry (noise-free)", self.path)
 
     def load(self, folder: Path) -> list[Trajectory]:
