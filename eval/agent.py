@@ -105,9 +105,15 @@ class Agent:
         self.random_init = spec.checkpoint is None
 
     # ------------------------------------------------------------------ episode lifecycle
-    def reset(self, world: World, goals_latlon: np.ndarray, obs: Observation, waypoint_radius: float = 2.0) -> None:
-        """Start an episode towards a sequence of GNSS goals (one for exploration, several for a route)."""
+    def reset(self, world: World, goals_latlon: np.ndarray, obs: Observation, waypoint_radius: float = 2.0,
+              goal_images: list[np.ndarray] | None = None) -> None:
+        """Start an episode towards a sequence of GNSS goals (one for exploration, several for a route).
+
+        goal_images (one per goal) switch the local model from exploration (latents from the prior) to
+        image-goal navigation; without them the goal reaches the agent through GNSS only.
+        """
         self.waypoint_radius = float(waypoint_radius)
+        self.goal_images = [image_tensor(g) for g in goal_images] if goal_images is not None else None
         self.georef = world.georef
         self.dt = float(world.dt)
         self.goals_enu = np.atleast_2d(self.georef.to_enu(np.asarray(goals_latlon, dtype=np.float64)))
@@ -219,7 +225,8 @@ class Agent:
         context, current = self._context(t), self.frames[-1][1]
         start = time.perf_counter()
         with torch.inference_mode():
-            candidates = self.local.propose(context, current, None, self.spec.num_candidates)
+            goal_image = self.goal_images[self.target] if self.goal_images is not None else None
+            candidates = self.local.propose(context, current, goal_image, self.spec.num_candidates)
         mid = time.perf_counter()
         chosen = int(self.selector.select(candidates, SelectionContext(pose, goal, self.prob_map, self.route)))
         end = time.perf_counter()

@@ -38,11 +38,23 @@ _overheads_sent: set[str] = set()
 _prepared = False
 
 
+def goal_views(world: World, plan: EpisodePlan, reset_seed: int) -> list[np.ndarray]:
+    """The camera image at each goal, facing the way the robot would arrive (an image-goal's o_w)."""
+    views, previous = [], plan.start[:2]
+    for goal in plan.goals:
+        yaw = math.atan2(goal[1] - previous[1], goal[0] - previous[0])
+        obs, _ = world.reset(seed=reset_seed, options={"start": (float(goal[0]), float(goal[1]), yaw)})
+        views.append(np.array(obs.rgb, copy=True))
+        previous = goal
+    return views
+
+
 def run_episode(world: World, agent: Agent, plan: EpisodePlan, scenario: ScenarioSpec, reset_seed: int,
                 recorder: Any = None) -> tuple[dict[str, Any], np.ndarray]:
     """Drive one episode; returns (metrics, true trajectory (T, 4) as t, x, y, yaw)."""
+    images = goal_views(world, plan, reset_seed) if agent.spec.goal_image else None
     obs, info = world.reset(seed=reset_seed, options={"start": tuple(float(v) for v in plan.start)})
-    agent.reset(world, plan.goals_latlon, obs, waypoint_radius=scenario.waypoint_radius_m)
+    agent.reset(world, plan.goals_latlon, obs, waypoint_radius=scenario.waypoint_radius_m, goal_images=images)
     if recorder is not None:
         recorder.episode_start(world, agent, plan)
     dt = float(world.dt)

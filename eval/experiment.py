@@ -68,6 +68,7 @@ class AgentSpec:
     cost_weight: float = 1.0  # cost per metre = 1 + w·(−log p), see planners.costmap
     p_lethal: float = 0.05
     robot_radius_m: float = 0.3  # lethal inflation of the planner's cost map
+    goal_image: bool = False  # give the local model the camera view at each goal (GNM needs one)
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"name": self.name}
@@ -176,7 +177,8 @@ EXPERIMENT_FIELDS = {"name": str, "seeds": int | list[int], "worlds": int, "plug
 AGENT_FIELDS = {"name": str, "local_model": str | dict, "global_model": str | dict, "global_planner": str | dict,
                 "selector": str | dict, "tracker": str | dict, "decision_hz": float, "control_hz": float,
                 "num_candidates": int, "context_spacing_s": float, "replan_distance_m": float,
-                "planning_time_s": float, "cost_weight": float, "p_lethal": float, "robot_radius_m": float}
+                "planning_time_s": float, "cost_weight": float, "p_lethal": float, "robot_radius_m": float,
+                "goal_image": bool}
 SCENARIO_FIELDS = {"name": str, "kind": str, "difficulty": str, "min_distance_m": float, "max_distance_m": float,
                    "route_length_m": float, "leg_min_m": float, "leg_max_m": float, "min_turn_deg": float,
                    "time_limit_s": float, "success_radius_m": float, "waypoint_radius_m": float,
