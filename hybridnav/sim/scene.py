@@ -49,22 +49,25 @@ def ground_texture(layout: Layout) -> np.ndarray:
 
     Fine per-texel grain and a low-frequency brightness field make the ground read as
     natural surface rather than flat colour, while each class keeps a distinct hue.
+    Computed in float32 one channel at a time: at 200 m this is 4 M texels per channel.
     """
     classes = layout.ground.data
     n = classes.shape[0]
     rng = np.random.default_rng([layout.seed, 0x6E0])
-    rgb = GROUND_RGB[classes].astype(np.float32)
-    grain = rng.normal(1.0, 0.07, (n, n)).astype(np.float32)
+    grain = rng.standard_normal((n, n), dtype=np.float32)
+    grain *= np.where(classes == Ground.TALL_GRASS, np.float32(0.14), np.float32(0.07))  # stalky tall grass
+    grain += 1.0
     coarse = rng.normal(1.0, 0.08, (max(2, n // 80), max(2, n // 80))).astype(np.float32)
-    shade = cv2.resize(coarse, (n, n), interpolation=cv2.INTER_CUBIC)
-    tall = classes == Ground.TALL_GRASS
-    grain[tall] *= rng.normal(1.0, 0.12, int(tall.sum())).astype(np.float32)  # stalky, higher contrast
-    rgb *= (grain * shade)[..., None]
-    return np.clip(rgb * 255.0, 0, 255).astype(np.uint8)
+    grain *= cv2.resize(coarse, (n, n), interpolation=cv2.INTER_CUBIC)
+    lut = (GROUND_RGB * 255.0).astype(np.float32)
+    texture = np.empty((n, n, 3), dtype=np.uint8)
+    for ch in range(3):
+        texture[..., ch] = cv2.convertScaleAbs(lut[classes, ch] * grain)  # saturating cast to uint8
+    return texture
 
 
 def _rgb(rng: np.random.Generator, base: tuple[float, float, float], jitter: float) -> str:
-    c = np.clip(np.array(base) * rng.uniform(1 - jitter, 1 + jitter, 3), 0, 1)
+    c = [min(1.0, b * s) for b, s in zip(base, rng.uniform(1 - jitter, 1 + jitter, 3))]
     return f"{c[0]:.3f} {c[1]:.3f} {c[2]:.3f} 1"
 
 
