@@ -114,10 +114,9 @@ def downsample(traj: np.ndarray, period: float = TRAJECTORY_PERIOD_S) -> list[li
 
 # ---------------------------------------------------------------------------------------- worker side
 def _prepare_process(plugins: tuple[str, ...]) -> None:
-    """One torch thread per worker (workers are the parallelism), EGL rendering, plugin components."""
+    """One torch thread per worker (workers are the parallelism), plugin components."""
     global _prepared
     if not _prepared:
-        os.environ.setdefault("MUJOCO_GL", "egl")
         import torch
 
         torch.set_num_threads(1)

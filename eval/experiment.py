@@ -35,6 +35,7 @@ import hashlib
 import importlib
 import importlib.util
 import json
+import os
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -42,6 +43,10 @@ from typing import Any
 
 from hybridnav.config import ComponentSpec, check_params, check_table, load_toml, parse_component
 from hybridnav.errors import HybridnavError
+
+# MuJoCo picks its GL backend when first imported, which loading a world component does: offscreen
+# EGL unless the user chose otherwise (sweep workers import this module first too).
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 # Straight-line start→goal bands of the paper's single-target exploration (Table II), in metres.
 DIFFICULTY_BANDS: dict[str, tuple[float, float]] = {"easy": (4.0, 10.0), "medium": (10.0, 20.0), "hard": (20.0, 30.0)}

@@ -57,7 +57,7 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, str]:
     out: dict[str, str] = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, dict) and v:
+        if isinstance(v, dict):  # an empty table adds no setting (a missing key reads as null)
             out.update(_flatten(v, key + "."))
         else:
             out[key] = json.dumps(v, sort_keys=True)
@@ -215,10 +215,12 @@ class Report:
     def ablations(self) -> list[Table]:
         tables = []
         for key, members in one_setting_groups(self.agent_configs):
+            common = set.intersection(*({r.scenario for r in self._of(a)} for a, _ in members))
             t = Table(f"Ablation over agents: {key}", ["agent", key, "episodes", "success", "SPL", "collisions"],
-                      "Agents identical except for this setting; all scenarios pooled.")
+                      f"Agents identical except for this setting; pooled over the scenarios they all ran: "
+                      f"{', '.join(sorted(common)) or 'none'}.")
             for agent, value in members:
-                mine = self._of(agent)
+                mine = [r for r in self._of(agent) if r.scenario in common]
                 t.add(agent, value, len(mine), fmt_rate(sum(bool(r.metrics["success"]) for r in mine), len(mine)),
                       fmt_mean(_num([r.metrics.get("spl") for r in mine]), 2),
                       fmt_mean(_num([r.metrics.get("collisions") for r in mine]), 2))

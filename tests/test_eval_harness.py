@@ -247,3 +247,53 @@ tracker = "fake-pursuit"
     run_sweep(write_config(tmp_path, agents, seeds=1), tmp_path / "o", workers=0, record=True)
     rrd = tmp_path / "o" / "recordings" / "planned__easy__0.rrd"
     assert rrd.is_file() and rrd.stat().st_size > 10_000
+
+
+# ------------------------------------------------------------------------------------------ real components
+def test_real_components_closed_loop(tmp_path: Path) -> None:
+    """The built-in world, models, planner, selectors and trackers run through the harness."""
+    text = f"""
+[experiment]
+name = "real"
+seeds = 1
+plugins = ["{fakes.FAKES}"]
+
+[world]
+name = "mujoco-outdoor"
+size_m = 40
+
+[[agents]]
+name = "fan+oracle"
+local_model = "fake-fan"
+global_model = "ground-truth"
+global_planner = "grid-astar"
+selector = "corridor"
+tracker = "pure-pursuit"
+
+[[agents]]
+name = "lbpm"
+local_model = {{ name = "lbpm", width_mult = 0.25, context_size = 2 }}
+selector = {{ name = "fusion", k = 0.5 }}
+tracker = "mpc"
+
+[[agents]]
+name = "gnm"
+local_model = {{ name = "gnm", width_mult = 0.25, context_size = 2 }}
+goal_image = true
+selector = "heuristic"
+tracker = "pd"
+
+[[scenarios]]
+name = "easy"
+difficulty = "easy"
+time_limit_s = 3
+"""
+    path = tmp_path / "real.toml"
+    path.write_text(text)
+    summary = run_sweep(path, tmp_path / "o", workers=0)
+    rows = {r.agent: r for r in ResultStore(tmp_path / "o").rows()}
+    assert summary["failed"] == 0, summary["failures"]
+    oracle = rows["fan+oracle"].metrics
+    assert oracle["path_length_m"] > 1.0 and oracle["replans"] >= 1 and oracle["shortest_path_source"] == "grid planner"
+    assert rows["lbpm"].metrics["decisions"] >= 10 and rows["lbpm"].metrics["random_init"]
+    assert not math.isnan(rows["gnm"].metrics["inference_ms_median"])
