@@ -18,7 +18,7 @@ from hybridnav.sim.scene import EXTENT, GROUP_CANOPY
 
 
 class OffscreenRenderer:
-    def __init__(self, model: mujoco.MjModel, max_geom: int = 4000) -> None:
+    def __init__(self, model: mujoco.MjModel) -> None:
         os.environ.setdefault("MUJOCO_GL", "egl")
         self.model = model
         self.size = int(model.vis.global_.offwidth)
@@ -32,7 +32,7 @@ class OffscreenRenderer:
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
-        self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 16)
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self._option = mujoco.MjvOption()

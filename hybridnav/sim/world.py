@@ -19,7 +19,7 @@ from hybridnav.geometry import wrap_angle
 from hybridnav.interfaces import World
 from hybridnav.sim.camera import FrontCameraSpec
 from hybridnav.sim.gnss import GnssSensor, world_georeference
-from hybridnav.sim.overhead import MAX_ORTHO_VIEW_M, ground_truth_cost, render_overhead, world_grid
+from hybridnav.sim.overhead import ground_truth_cost, render_overhead, world_grid
 from hybridnav.sim.render import OffscreenRenderer
 from hybridnav.sim.scene import ROBOT_RADIUS, SceneOptions, build_mjcf, ground_texture
 from hybridnav.sim.terrain import GROUND_NAMES, Layout, generate_layout
@@ -30,7 +30,12 @@ OVERHEAD_TILE_PX = 512
 
 
 class MujocoOutdoorWorld(World):
-    """Gymnasium-style outdoor world; see the module docstring for how motion and collisions work."""
+    """Gymnasium-style outdoor world; see the module docstring for how motion and collisions work.
+
+    Observation.pose is perfect odometry (the true pose); GNSS carries the noise. Depth is
+    z-depth along the optical axis in metres, inf where only sky is seen. Rough ground scales
+    the forward speed by its speed factor; turning rate is not scaled.
+    """
 
     def __init__(
         self,
@@ -56,9 +61,8 @@ class MujocoOutdoorWorld(World):
         _check_nonnegative(gnss_noise_m=gnss_noise_m, misregistration_m=misregistration_m)
         if size_m < 20.0:
             raise HybridnavError(f"size_m = {size_m}: a world must be at least 20 m across; raise size_m")
-        if overhead_resolution * OVERHEAD_TILE_PX < 1.0 or overhead_resolution > MAX_ORTHO_VIEW_M / 4:
-            raise HybridnavError(f"overhead_resolution = {overhead_resolution}: use between "
-                                 f"{1.0 / OVERHEAD_TILE_PX:.4f} and {MAX_ORTHO_VIEW_M / 4} m/px")
+        if not 0.05 <= overhead_resolution <= 10.0:
+            raise HybridnavError(f"world parameter overhead_resolution = {overhead_resolution}: use 0.05 to 10 m/px")
         self.world_seed = int(world_seed)
         self.dt = float(dt)
         self.max_speed = float(max_speed)
