@@ -179,17 +179,14 @@ class Agent:
             self.frames.pop(0)
 
     def _context(self, t: float) -> Any:
-        """P frames at t − P·spacing … t − spacing; the first frame pads the start of an episode."""
+        """P frames nearest t − P·spacing … t − spacing; the first frame pads the start of an episode."""
         import torch
 
+        times = np.array([ft for ft, _ in self.frames])
         picks = []
         for k in range(self.context_size, 0, -1):
             want = t - k * self.spec.context_spacing_s
-            best = self.frames[0][1]
-            for ft, frame in self.frames:
-                if ft <= want + _EPS:
-                    best = frame
-            picks.append(best)
+            picks.append(self.frames[int(np.argmin(np.abs(times - want)))][1])  # nearest captured frame
         if not picks:
             return torch.zeros((0, 3, MODEL_HEIGHT, MODEL_WIDTH))
         return torch.stack(picks)

@@ -1,0 +1,113 @@
+"""The agent's timing: renders only when needed, 4 Hz context whatever the decision rate, replanning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import test_eval_fakes as fakes
+from eval.agent import Agent, point_to_polyline
+from eval.episode import run_episode
+from eval.experiment import AgentSpec, ScenarioSpec
+from eval.scenarios import EpisodePlan
+from hybridnav.config import ComponentSpec
+from hybridnav.interfaces import GlobalPlanner
+from hybridnav.registry import register
+from hybridnav.types import Candidates, Command, RasterMap, Route
+
+
+class ClockWorld(fakes.FakeWorld):
+    """Every rendered frame is a flat image whose value is the step index, and renders are counted."""
+
+    def reset(self, seed=None, options=None):
+        self.steps, self.rendered = 0, [0]
+        return super().reset(seed, options)
+
+    def _obs(self, render: bool):
+        obs = super()._obs(render)
+        if render:
+            self.rgb = np.full((24, 32, 3), self.steps % 256, np.uint8)
+            obs.rgb = self.rgb
+        return obs
+
+    def step(self, command: Command, render: bool = True):
+        self.steps += 1
+        if render:
+            self.rendered.append(self.steps)
+        return super().step(command, render)
+
+
+@register("local_model", "spy")
+class Spy(fakes.FakeFan):
+    seen: list[tuple[list[int], int]] = []
+
+    def propose(self, context, current, goal, num_candidates) -> Candidates:
+        Spy.seen.append(([int(round(float(c[0, 0, 0]) * 255)) for c in context], int(round(float(current[0, 0, 0]) * 255))))
+        return super().propose(context, current, goal, num_candidates)
+
+
+@register("global_planner", "far-route")
+class FarRoute(GlobalPlanner):
+    """A route that either passes through the start or lies `offset` metres away from it."""
+
+    def __init__(self, offset: float = 0.0) -> None:
+        self.offset = offset
+
+    def plan(self, cost: RasterMap, start: np.ndarray, goal: np.ndarray, time_budget: float) -> Route:
+        shift = np.array([0.0, self.offset])
+        return Route(np.array([start + shift, goal + shift]), True)
+
+
+def spec(local: str = "spy", decision_hz: float = 4.0, planner: ComponentSpec | None = None, **params) -> AgentSpec:
+    return AgentSpec("a", ComponentSpec("local_model", local, {"context_size": 2}),
+                     ComponentSpec("selector", "fake-toward-goal"), ComponentSpec("tracker", "fake-pursuit"),
+                     global_model=ComponentSpec("global_model", "fake-truth") if planner else None,
+                     global_planner=planner, decision_hz=decision_hz, **params)
+
+
+def plan_for(world: fakes.FakeWorld, goal: tuple[float, float] = (8.0, 0.0)) -> EpisodePlan:
+    goals = np.array([goal], dtype=float)
+    return EpisodePlan(np.array([-8.0, 0.0, 0.0]), goals, world.georef.to_latlon(goals), 16.0, "straight line", 16.0)
+
+
+@pytest.mark.parametrize("decision_hz", [4.0, 2.0])
+def test_context_is_4hz_and_renders_only_when_needed(decision_hz: float) -> None:
+    torch.manual_seed(0)
+    world, agent = ClockWorld(obstacles=0), Agent(spec(decision_hz=decision_hz))
+    Spy.seen = []
+    metrics, _ = run_episode(world, agent, plan_for(world, (19.0, 19.0)), ScenarioSpec("s", time_limit_s=3.0), 0)
+    assert metrics["decisions"] == len(Spy.seen) == int(3.0 * decision_hz)  # act() sees t = 0 … 2.9 s
+    # Captures every 0.25 s fall on steps 0, 3, 5, 8, 10, …: only those steps are rendered.
+    captures = sorted({int(np.ceil(k * 2.5 - 1e-9)) for k in range(13)})
+    assert world.rendered == [s for s in captures if s <= world.steps]
+    for context, current in Spy.seen[2:]:
+        # The current frame is the fresh one; the context frames sit ~0.5 s and ~0.25 s earlier.
+        assert current in captures
+        assert abs(context[0] - (current - 5)) <= 1 and abs(context[1] - (current - 2.5)) <= 1
+
+
+def test_goal_from_gnss_is_exact_without_noise_and_noisy_with_it() -> None:
+    for noise, tol in ((0.0, 1e-6), (3.0, None)):
+        world, agent = fakes.FakeWorld(obstacles=0, gnss_noise_m=noise), Agent(spec(local="fake-fan"))
+        obs, _ = world.reset(seed=1, options={"start": (-8.0, 0.0, 0.0)})
+        agent.reset(world, world.georef.to_latlon(np.array([[5.0, 5.0]])), obs)
+        agent.act(obs)
+        err = np.linalg.norm(agent.goal_estimate() - [5.0, 5.0])
+        assert err < tol if tol else err > 0.1
+
+
+@pytest.mark.parametrize("offset, many", [(0.0, False), (10.0, True)])
+def test_replans_only_when_strayed_from_route(offset: float, many: bool) -> None:
+    world = fakes.FakeWorld(obstacles=0)
+    agent = Agent(spec(local="fake-fan", planner=ComponentSpec("global_planner", "far-route", {"offset": offset}),
+                       replan_distance_m=3.0))
+    metrics, _ = run_episode(world, agent, plan_for(world), ScenarioSpec("s", time_limit_s=2.0), 0)
+    assert (metrics["replans"] == metrics["decisions"]) if many else (metrics["replans"] == 1)
+
+
+def test_point_to_polyline() -> None:
+    line = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    assert point_to_polyline(np.array([5.0, 2.0]), line) == pytest.approx(2.0)
+    assert point_to_polyline(np.array([12.0, 5.0]), line) == pytest.approx(2.0)
+    assert point_to_polyline(np.array([-3.0, -4.0]), line) == pytest.approx(5.0)
