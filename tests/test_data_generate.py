@@ -95,3 +95,50 @@ def test_inspect_empty_directory_is_one_line_error(tmp_path, capsys):
     assert main(["data", "inspect", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert str(tmp_path) in err and "\n" not in err
+
+
+def _grid(data, res=0.25):
+    from hybridnav.types import RasterMap
+
+    return RasterMap(np.asarray(data, np.float32), res, -data.shape[1] * res / 2, data.shape[0] * res / 2)
+
+
+def test_planner_avoids_walls_and_prefers_cheap_ground():
+    from hybridnav.data.explore import ExploreConfig, PlanningGrid
+
+    cost = np.zeros((160, 160), np.float32)  # 40 m × 40 m, x and y in [-20, 20)
+    cost[100:, :] = 0.6  # rough ground below y = -5 m
+    cost[:, 76:84] = 1.0  # a wall along x ≈ 0 ...
+    cost[40:48, 76:84] = 0.0  # ... with a gap in the north (y = 8..10 m)
+    cost[120:128, 76:84] = 0.6  # ... and a nearer one in the rough south (y = -12..-10 m)
+    grid = PlanningGrid(_grid(cost), ExploreConfig())
+    path = grid.plan(np.array([-10.0, -2.0]), np.array([10.0, -2.0]))
+    assert path is not None and np.allclose(path[-1], [10.0, -2.0])
+    assert _grid(cost).sample(path).max() < 1.0  # never through the wall
+    assert path[:, 1].max() > 8.0  # the long way round by the easy northern gap ...
+    assert path[:, 1].min() > -5.5  # ... not the shorter one over rough ground
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    assert steps.max() < 0.5 * 1.5  # connected at the planning resolution
+    assert grid.plan(np.array([-10.0, -2.0]), np.array([0.0, -2.0])) is None  # goal inside the wall
+
+
+def test_goals_biased_to_cheap_ground():
+    from hybridnav.data.explore import Explorer
+    from hybridnav.types import CameraModel, GeoReference
+
+    cost = np.zeros((400, 400), np.float32)  # 100 m square
+    cost[:, :200] = 0.6  # the western half is rough
+
+    class Flat:
+        dt, camera, georef = 0.125, CameraModel(8, 8, 4, 4, 4, 4), GeoReference(0.0, 0.0)
+
+        def cost_grid(self):
+            return _grid(cost)
+
+        def is_free(self, xy):
+            return True
+
+    explorer = Explorer(Flat())
+    rng = np.random.default_rng(0)
+    goals = np.array([explorer._pick_goal(np.array([0.0, 0.0, 0.0]), rng) for _ in range(200)])
+    assert (goals[:, 0] > 0).mean() > 0.9  # most goals on the easy eastern half

@@ -2,7 +2,7 @@
 
 RECON was collected by a robot driving to random goals and recording at about 4 Hz. Here the
 driver picks random goals on free ground (preferring cheap ground), plans a path over the world's
-cost grid with Dijkstra on a coarse grid whose lethal cells are inflated by the robot's radius,
+cost grid with A* on a coarse grid whose lethal cells are inflated by the robot's radius,
 and follows it with a carrot controller. The world itself slows the robot on rough ground, so the
 recorded speeds show it. When stuck, or after a collision (which is recorded, as in RECON), the
 driver backs off and picks a new goal.
@@ -73,7 +73,7 @@ class PlanningGrid:
         return inside & ~self.lethal[r, c]
 
     def plan(self, start: np.ndarray, goal: np.ndarray, margin: float = 15.0) -> np.ndarray | None:
-        """Cheapest 8-connected path (N, 2) in world metres, searched in a window around start and goal."""
+        """Cheapest 8-connected path (N, 2) in world metres (A*), searched in a window around start and goal."""
         h, w = self.lethal.shape
         (r0, c0), (r1, c1) = (tuple(np.floor(self.grid.world_to_pixel(p)).astype(int)) for p in (start, goal))
         if not (0 <= r1 < h and 0 <= c1 < w) or self.lethal[r1, c1]:
@@ -90,12 +90,14 @@ class PlanningGrid:
         parent = np.full(blocked.shape, -1, dtype=np.int64)
         s, g = (r0 - top, c0 - left), (r1 - top, c1 - left)
         best[s] = 0.0
-        heap = [(0.0, s)]
+        # A*: every edge costs at least its length, so the straight-line distance never overestimates.
+        gr, gc = g
+        heap = [(math.hypot(s[0] - gr, s[1] - gc), 0.0, s)]
         nh, nw = blocked.shape
         steps = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0),
                  (-1, -1, SQRT2), (-1, 1, SQRT2), (1, -1, SQRT2), (1, 1, SQRT2)]
         while heap:
-            d, (r, c) = heapq.heappop(heap)
+            _, d, (r, c) = heapq.heappop(heap)
             if (r, c) == g:
                 break
             if d > best[r, c]:
@@ -106,7 +108,7 @@ class PlanningGrid:
                     nd = d + length * (1.0 + wgt * 0.5 * (cost[r, c] + cost[rr, cc]))
                     if nd < best[rr, cc]:
                         best[rr, cc], parent[rr, cc] = nd, r * nw + c
-                        heapq.heappush(heap, (nd, (rr, cc)))
+                        heapq.heappush(heap, (nd + math.hypot(rr - gr, cc - gc), nd, (rr, cc)))
         if not np.isfinite(best[g]):
             return None
         cells = [g]
