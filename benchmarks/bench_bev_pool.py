@@ -1,6 +1,6 @@
 """Fast BEV pooling (precomputed plan) against the naive LSS cumsum pooling, same process.
 
-Two geometries: the paper's (1 front camera, 128×96 input, stride 8 → 16×12 features, 76 bins,
+Two geometries: the paper's (the world's front camera, 128×96 input, stride 8 → 16×12 features, 76 bins,
 C=64, 100×100 grid) and a 6-camera nuScenes-sized rig (704×256 input, stride 16 → 44×16, 118
 bins of 0.5 m from 1 m, C=80, 200×200 grid at 0.5 m) to show how the gap scales with points.
 
@@ -18,8 +18,9 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from hybridnav.bev.grid import BEVGrid, DepthBins, default_camera, level_camera_to_robot
+from hybridnav.bev.grid import BEVGrid, DepthBins, feature_camera, level_camera_to_robot
 from hybridnav.bev.pooling import bev_pool, bev_pool_naive, pool_plan
+from hybridnav.sim.camera import FrontCameraSpec
 from hybridnav.types import CameraModel
 
 
@@ -85,7 +86,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    paper_cam = [default_camera().resized(16, 12)]
+    paper_cam = [feature_camera(FrontCameraSpec().model(), 128, 96, 8)]  # the world's camera, as LBPM uses it
     run("paper, 1 frame", paper_cam, BEVGrid(), DepthBins(), 64, 1, args.repeats)
     run("paper, 7 frames", paper_cam, BEVGrid(), DepthBins(), 64, 7, args.repeats)
     run("nuScenes-sized", nuscenes_rig(), BEVGrid(-50.0, 50.0, 0.5, -50.0, 50.0, 0.5, -5.0, 3.0),

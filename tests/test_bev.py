@@ -10,10 +10,11 @@ import pytest
 import torch
 
 from hybridnav.bev.grid import (
-    BEVGrid, DepthBins, default_camera, feature_camera, frustum_points, level_camera_to_robot, project_to_pixels,
+    BEVGrid, DepthBins, feature_camera, frustum_points, level_camera_to_robot, project_to_pixels,
 )
 from hybridnav.bev.lift import depth_loss, depth_targets
 from hybridnav.bev.pooling import bev_pool, bev_pool_naive, pool_plan
+from hybridnav.data.recon import RECON_CAMERA
 from hybridnav.errors import HybridnavError
 from hybridnav.types import CameraModel
 
@@ -91,11 +92,12 @@ def test_projection_inverts_the_lift_for_a_pitched_offset_camera() -> None:
 
 
 def test_feature_camera_scales_intrinsics_and_rejects_bad_strides() -> None:
-    cam = feature_camera(default_camera(640, 480), 128, 96, 8)
+    cam = feature_camera(RECON_CAMERA, 128, 96, 8)  # 640×480 → model input 128×96 → stride 8
     assert (cam.width, cam.height) == (16, 12)
-    assert cam.fx == pytest.approx(default_camera(128, 96).fx / 8)
+    assert (cam.fx, cam.cy) == pytest.approx((272.547 / 40, 220.0 / 40))
+    np.testing.assert_array_equal(cam.cam_to_robot, RECON_CAMERA.cam_to_robot)
     with pytest.raises(HybridnavError, match="divisible"):
-        feature_camera(default_camera(), 100, 96, 8)
+        feature_camera(RECON_CAMERA, 100, 96, 8)
 
 
 def test_camera_seeing_nothing_fails_clearly() -> None:

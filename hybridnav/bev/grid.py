@@ -86,13 +86,6 @@ class DepthBins:
         return np.where(valid, np.nan_to_num(k), -1).astype(np.int64)
 
 
-def default_camera(width: int = 128, height: int = 96, hfov_deg: float = 100.0, height_m: float = 0.9,
-                   x_offset_m: float = 0.0) -> CameraModel:
-    """A RECON-like forward pinhole camera (RECON's is ~99° HFOV at 0.95 m), level, square pixels."""
-    fx = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
-    return CameraModel(width, height, fx, fx, width / 2.0, height / 2.0, level_camera_to_robot(height_m, x_offset_m))
-
-
 def level_camera_to_robot(height_m: float, x_offset_m: float = 0.0, pitch_down_deg: float = 0.0) -> np.ndarray:
     """cam_to_robot for an OpenCV camera looking along robot +x, optionally pitched down."""
     # Columns are the camera axes (x right, y down, z forward) expressed in the robot frame.

@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from baselines.gnm import actions_from_raw, masked_mse
-from hybridnav.bev.grid import BEVGrid, DepthBins, default_camera, feature_camera
+from hybridnav.bev.grid import BEVGrid, DepthBins, feature_camera
 from hybridnav.bev.lift import LiftHead, conv_bn_act, depth_loss
 from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
 from hybridnav.errors import HybridnavError
@@ -40,6 +40,7 @@ from hybridnav.interfaces import LocalModel
 from hybridnav.models.efficientnet import EfficientNetTrunk
 from hybridnav.models.mobilenet import check_frames, propose_frames
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
+from hybridnav.sim.camera import FrontCameraSpec
 from hybridnav.types import CameraModel, Candidates
 
 LIFT_STRIDE = 8
@@ -71,7 +72,9 @@ class LBPM(nn.Module, LocalModel):
         self.max_distance, self.gnss_scale = max_distance, gnss_scale
         self.grid, self.bins = BEVGrid(), DepthBins()
         try:
-            self.camera = default_camera(image_width, image_height) if camera is None else CameraModel.from_dict(camera)
+            # Default: the simulated world's front camera (what generated data is rendered with).
+            self.camera = (FrontCameraSpec(image_width, image_height).model() if camera is None
+                           else CameraModel.from_dict(camera))
         except (KeyError, TypeError, ValueError) as exc:
             raise HybridnavError(f"lbpm: key 'camera' is not a CameraModel.to_dict() table ({exc}); "
                                  "give width, height, fx, fy, cx, cy and a 4x4 cam_to_robot") from exc
