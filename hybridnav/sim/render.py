@@ -12,6 +12,7 @@ import sys
 
 import mujoco
 import numpy as np
+from mujoco.rendering.classic import gl_context
 
 from hybridnav.errors import HybridnavError
 from hybridnav.sim.scene import EXTENT, GROUP_CANOPY
@@ -19,17 +20,22 @@ from hybridnav.sim.scene import EXTENT, GROUP_CANOPY
 
 class OffscreenRenderer:
     def __init__(self, model: mujoco.MjModel) -> None:
-        os.environ.setdefault("MUJOCO_GL", "egl")
         self.model = model
         self.size = int(model.vis.global_.offwidth)
+        self._gl = None
+        backend = gl_context._MUJOCO_GL or "glfw"  # what mujoco chose when it was first imported
+        if backend in ("glfw", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY"):
+            raise HybridnavError(
+                f"MUJOCO_GL: mujoco was imported with the '{backend}' backend and there is no display; "
+                "export MUJOCO_GL=egl before starting Python (or import hybridnav.sim before mujoco)")
         try:
             self._gl = mujoco.GLContext(self.size, self.size)
             self._gl.make_current()
+            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         except Exception as exc:  # mujoco raises plain errors when no GL backend is usable
             raise HybridnavError(
-                f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}: cannot create an offscreen GL context ({exc}); "
+                f"MUJOCO_GL={backend}: cannot create an offscreen GL context ({exc}); "
                 "install EGL (libegl1, Mesa) or set MUJOCO_GL=osmesa") from exc
-        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 16)

@@ -23,6 +23,9 @@ ROBOT_RADIUS = float(np.hypot(ROBOT_HALF[0], ROBOT_HALF[1]))
 OVERHEAD_HEIGHT = 60.0  # above every canopy
 EXTENT = 100.0  # fixed model extent, so near/far planes (relative to it) are known in metres
 NEAR_M, FAR_M = 0.03, 400.0
+MAX_TEXTURE = 2048
+# MuJoCo draws a plane as quads of this size: 1 m made a 200 m world 40k quads per frame.
+PLANE_GRID_M = 10.0
 HAZE_RGB = "0.92 0.94 0.96"  # matches the horizon colour of the painted sky
 
 # Base colours per ground class (RGB in [0, 1]); texels get multiplicative noise around them.
@@ -44,15 +47,21 @@ class SceneOptions:
     haze_m: tuple[float, float] | None  # distance fog (start, end) for the front view, None for none
 
 
+def texture_size(layout: Layout) -> int:
+    """Texels per side: the class raster's, capped because llvmpipe slows down sharply once the
+    texture outgrows the CPU caches (a 4000² texture made a 128x96 frame ~10x slower than 2000²)."""
+    return min(layout.ground.data.shape[0], MAX_TEXTURE)
+
+
 def ground_texture(layout: Layout) -> np.ndarray:
-    """(N, N, 3) uint8 ground image, row 0 = north edge, exactly the class raster's grid.
+    """(N, N, 3) uint8 ground image, row 0 = north edge, over the class raster's extent.
 
     Fine per-texel grain and a low-frequency brightness field make the ground read as
     natural surface rather than flat colour, while each class keeps a distinct hue.
     Computed in float32 one channel at a time: at 200 m this is 4 M texels per channel.
     """
-    classes = layout.ground.data
-    n = classes.shape[0]
+    n = texture_size(layout)
+    classes = cv2.resize(layout.ground.data, (n, n), interpolation=cv2.INTER_NEAREST)
     rng = np.random.default_rng([layout.seed, 0x6E0])
     grain = rng.standard_normal((n, n), dtype=np.float32)
     grain *= np.where(classes == Ground.TALL_GRASS, np.float32(0.14), np.float32(0.07))  # stalky tall grass
@@ -101,7 +110,7 @@ def _obstacles(layout: Layout) -> list[str]:
 
 def build_mjcf(layout: Layout, opts: SceneOptions) -> str:
     half = layout.half
-    n_tex = layout.ground.data.shape[0]
+    n_tex = texture_size(layout)
     # offsamples=0: with multisampling the depth read back is one sample's, 3/8 px off the pixel
     # centre that the RGB average and the CameraModel refer to (a ~1-4 % ground-depth error).
     shadow = 'shadowsize="4096" offsamples="0"' if opts.shadows else 'shadowsize="0" offsamples="0"'
@@ -132,7 +141,7 @@ def build_mjcf(layout: Layout, opts: SceneOptions) -> str:
   <worldbody>
     <light name="sun" directional="true" pos="0 0 100" dir="0.35 0.25 -1" diffuse="0.65 0.65 0.62"
            specular="0 0 0" castshadow="{cast}"/>
-    <geom name="ground" type="plane" size="{half} {half} 1" material="ground" class="visual" group="0"/>
+    <geom name="ground" type="plane" size="{half} {half} {PLANE_GRID_M}" material="ground" class="visual" group="0"/>
     {body}
     <body name="robot">
       <joint name="slide_x" type="slide" axis="1 0 0"/>
