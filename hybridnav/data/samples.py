@@ -186,8 +186,11 @@ class SampleIndex:
         unique, inverse = np.unique(keys, axis=0, return_inverse=True)
         inverse = inverse.reshape(-1)
         b = idx.size
-        images = np.stack([self.trajectories[tr].images[tm] for tr, tm in unique]) if len(unique) else \
-            np.zeros((0, 1, 1, 3), dtype=np.uint8)
+        if len(unique):
+            images = np.stack([self.trajectories[tr].images[tm] for tr, tm in unique])
+        else:  # an empty batch still has the frame size, so shapes check out downstream
+            h, w = self.trajectories[0].images.shape[1:3] if self.trajectories else (0, 0)
+            images = np.zeros((0, h, w, 3), dtype=np.uint8)
         out = {
             "frames": torch.from_numpy(images).permute(0, 3, 1, 2).float().div_(255.0).contiguous(),
             "context_idx": torch.from_numpy(inverse[: b * p].reshape(b, p).astype(np.int64)),
