@@ -30,7 +30,7 @@ from hybridnav.seeding import seed_everything
 
 TRAJECTORY_PERIOD_S = 0.5  # stored trajectories are downsampled to this spacing
 OVERHEAD_MAX_PX = 768  # overhead thumbnails sent to the store for trajectory plots
-_CACHE_WORLDS, _CACHE_AGENTS = 3, 4
+_CACHE_WORLDS, _CACHE_AGENTS = 3, 8
 
 _worlds: OrderedDict[str, tuple[World, FreeSpace, str]] = OrderedDict()
 _agents: OrderedDict[str, Agent] = OrderedDict()

@@ -160,7 +160,7 @@ class Experiment:
         return ComponentSpec("world", self.world.name, params)
 
     def tasks(self, record_dir: str | Path | None = None) -> list[EpisodeTask]:
-        """The full grid in a fixed order (agents outermost), so progress and resumption are predictable."""
+        """The full grid in a fixed order, grouped by world, so each worker reuses the worlds it built."""
         out = []
         for agent in self.agents:
             for scenario in self.scenarios:
@@ -170,7 +170,10 @@ class Experiment:
                         rec = str(Path(record_dir) / f"{_safe(agent.name)}__{_safe(scenario.name)}__{seed}.rrd")
                     out.append(EpisodeTask(agent, scenario, self.world_for(scenario, seed), seed,
                                            self.reference_planner, self.plugins, rec))
-        return out
+        world_order: dict[str, int] = {}
+        for task in out:
+            world_order.setdefault(json.dumps(task.world.to_dict(), sort_keys=True, default=str), len(world_order))
+        return sorted(out, key=lambda t: world_order[json.dumps(t.world.to_dict(), sort_keys=True, default=str)])
 
 
 def _safe(name: str) -> str:
