@@ -11,9 +11,10 @@ trajectory coverage is unsure, not certain, about terrain nobody drove on; only 
 is treated as a wall.
 
 Exact integrals (`CostField`): the map is piecewise constant (nearest cell, as `RasterMap.sample`),
-so a straight segment's integral is Σ cost(cell)·(length inside cell). The cells and lengths come
-from the parameters where the segment crosses grid lines, in one numpy gather, with no sampling
-error and no lethal cell missed between samples.
+so a straight segment's integral is Σ cost(cell)·(length inside cell). A compiled grid traversal
+(Amanatides–Woo) visits exactly the crossed cells, so there is no sampling error and no lethal cell
+is missed between samples; it costs ~1 µs plus ~2 ns per cell, where a numpy version (crossing
+parameters, sort, one gather) took ~30–190 µs per call and bounded how many edges OMPL could try.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numba
 import numpy as np
 
 from hybridnav.errors import HybridnavError
@@ -157,55 +159,98 @@ class CostField:
         r, c = self.cell(x, y)
         return not self.lethal[r, c]
 
-    def segment_cells(self, x0: float, y0: float, x1: float, y1: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(rows, cols, metres inside each cell) for the straight segment, in order; exact."""
-        u0, v0 = (x0 - self.x_min) / self.res, (self.y_max - y0) / self.res
-        du, dv = (x1 - self.x_min) / self.res - u0, (self.y_max - y1) / self.res - v0
-        length = math.hypot(du, dv) * self.res
-        ts = [np.array([0.0, 1.0])]
-        if du != 0.0:
-            lo, hi = sorted((u0, u0 + du))
-            ts.append((np.arange(math.floor(lo) + 1, math.ceil(hi)) - u0) / du)
-        if dv != 0.0:
-            lo, hi = sorted((v0, v0 + dv))
-            ts.append((np.arange(math.floor(lo) + 1, math.ceil(hi)) - v0) / dv)
-        t = np.sort(np.concatenate(ts))
-        dt = np.diff(t)
-        keep = dt > 1e-12
-        tm = t[:-1][keep] + 0.5 * dt[keep]
-        rows = np.clip(np.floor(v0 + dv * tm).astype(np.intp), 0, self.h - 1)
-        cols = np.clip(np.floor(u0 + du * tm).astype(np.intp), 0, self.w - 1)
-        return rows, cols, dt[keep] * length
+    def uv(self, xy: np.ndarray) -> np.ndarray:
+        """Continuous (col, row) pixel coordinates of world points (N, 2)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return np.stack([(xy[:, 0] - self.x_min) / self.res, (self.y_max - xy[:, 1]) / self.res], axis=1)
 
     def segment_cost(self, x0: float, y0: float, x1: float, y1: float) -> float:
-        """∫ cost ds along the segment (np.inf when it touches a lethal cell with positive length)."""
-        if x0 == x1 and y0 == y1:
-            return 0.0
-        rows, cols, lengths = self.segment_cells(x0, y0, x1, y1)
-        return float(self.data[rows, cols] @ lengths)
+        """∫ cost ds along the segment (np.inf when it crosses a lethal cell over a positive length)."""
+        return _segment_integral(self.data, (x0 - self.x_min) / self.res, (self.y_max - y0) / self.res,
+                                 (x1 - self.x_min) / self.res, (self.y_max - y1) / self.res, self.res)
 
     def segment_free(self, x0: float, y0: float, x1: float, y1: float) -> bool:
         if not (self.inside(x0, y0) and self.inside(x1, y1)):
             return False
         if x0 == x1 and y0 == y1:
             return not self.lethal[self.cell(x0, y0)]
-        rows, cols, _ = self.segment_cells(x0, y0, x1, y1)
-        return not self.lethal[rows, cols].any()
+        return math.isfinite(self.segment_cost(x0, y0, x1, y1))
 
     def path_cost(self, waypoints: np.ndarray) -> float:
         """Exact integral along a polyline; inf if it leaves the map or crosses a lethal cell."""
-        pts = np.asarray(waypoints, dtype=np.float64)
-        if len(pts) == 0 or not all(self.inside(float(x), float(y)) for x, y in pts):
+        pts = np.asarray(waypoints, dtype=np.float64).reshape(-1, 2)
+        if len(pts) == 0 or not self.map.contains(pts).all():
             return math.inf
         if len(pts) == 1:
-            return 0.0 if not self.lethal[self.cell(float(pts[0, 0]), float(pts[0, 1]))] else math.inf
-        return float(sum(self.segment_cost(*a, *b) for a, b in zip(pts[:-1].tolist(), pts[1:].tolist())))
+            return math.inf if self.lethal[self.cell(float(pts[0, 0]), float(pts[0, 1]))] else 0.0
+        return float(_polyline_integral(self.data, self.uv(pts), self.res))
 
     def path_free(self, waypoints: np.ndarray) -> bool:
-        pts = np.asarray(waypoints, dtype=np.float64).tolist()
-        if len(pts) == 1:
-            return self.state_free(*pts[0])
-        return len(pts) > 0 and all(self.segment_free(*a, *b) for a, b in zip(pts[:-1], pts[1:]))
+        return math.isfinite(self.path_cost(waypoints))
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_integral(data: np.ndarray, u0: float, v0: float, u1: float, v1: float, res: float) -> float:
+    """Amanatides–Woo traversal: visit each cell the segment crosses with the length inside it.
+
+    u is the column and v the row coordinate in pixels. Cells touched at a single point (the segment
+    passing exactly through a corner) have zero length and are skipped, as in the exact integral.
+    """
+    h, w = data.shape
+    du, dv = u1 - u0, v1 - v0
+    length = math.hypot(du, dv) * res
+    if length == 0.0:
+        return 0.0
+    c = min(max(int(math.floor(u0)), 0), w - 1)
+    r = min(max(int(math.floor(v0)), 0), h - 1)
+    if du > 0:
+        step_c, dt_c, t_c = 1, 1.0 / du, (c + 1 - u0) / du
+    elif du < 0:
+        step_c, dt_c, t_c = -1, -1.0 / du, (u0 - c) / -du
+    else:
+        step_c, dt_c, t_c = 0, math.inf, math.inf
+    if dv > 0:
+        step_r, dt_r, t_r = 1, 1.0 / dv, (r + 1 - v0) / dv
+    elif dv < 0:
+        step_r, dt_r, t_r = -1, -1.0 / dv, (v0 - r) / -dv
+    else:
+        step_r, dt_r, t_r = 0, math.inf, math.inf
+    t = 0.0
+    total = 0.0
+    while True:
+        t_next = min(t_c, t_r, 1.0)
+        if t_next - t > 1e-12:
+            value = data[r, c]
+            if not math.isfinite(value):
+                return math.inf
+            total += value * (t_next - t)
+        if t_next >= 1.0:
+            break
+        if t_c < t_r:
+            c += step_c
+            t_c += dt_c
+        elif t_r < t_c:
+            r += step_r
+            t_r += dt_r
+        else:
+            c += step_c
+            r += step_r
+            t_c += dt_c
+            t_r += dt_r
+        c = min(max(c, 0), w - 1)
+        r = min(max(r, 0), h - 1)
+        t = t_next
+    return total * length
+
+
+@numba.njit(cache=True, nogil=True)
+def _polyline_integral(data: np.ndarray, uv: np.ndarray, res: float) -> float:
+    total = 0.0
+    for i in range(uv.shape[0] - 1):
+        total += _segment_integral(data, uv[i, 0], uv[i, 1], uv[i + 1, 0], uv[i + 1, 1], res)
+        if not math.isfinite(total):
+            return math.inf
+    return total
 
 
 # ---------------------------------------------------------------- Nav2 export

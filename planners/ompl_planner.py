@@ -1,0 +1,374 @@
+"""OMPL planners over a cost map: RRT*, Informed RRT*, BIT*, PRM*, FMT*, RRTConnect.
+
+Problem: `RealVectorStateSpace(2)` bounded by the map. Validity: a state is valid when its cell is
+not lethal; motions are checked by a Python `MotionValidator` that tests every cell the segment
+crosses (compiled exact traversal, ~2 µs a call), so no lethal cell is skipped between samples.
+
+Objective: the cost integral ∫ c(s) ds along the route plus `length_weight`·length. It is one
+`ob.OptimizationObjective` subclass, not `ob.StateCostIntegralObjective`: with ompl 2.0.1's bindings
+Python overrides on that class are never called and the route silently becomes the shortest path.
+Folding the length term into `motionCost` equals OMPL's MultiOptimizationObjective with weights
+(1, length_weight) at half the Python callbacks. The integral is exact for the piecewise-constant
+map (see planners.costmap.CostField). The admissible heuristic (cheapest cost per metre ×
+Euclidean distance) feeds the informed planners' pruning.
+
+After solving, the path is shortened with OMPL's `partialShortcutPath`, which only accepts
+shortcuts that lower the objective (`reduceVertices`/`simplifyMax` do not: they pulled a cost-aware
+route back onto the costly straight line), then re-scored with the same integral. An approximate
+solution is never reported as found.
+
+Seeding: OMPL's RNG seed is process-wide and only takes effect before the first planner samples, so
+`seed` is applied once per process; time-bounded planning is not bit-reproducible anyway, because
+how many samples fit into the budget depends on the CPU.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from typing import Any, ClassVar
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import GlobalPlanner
+from hybridnav.types import RasterMap, Route
+from planners.costmap import CostField
+
+ou.setLogLevel(ou.LOG_NONE)  # failures come back as Route reasons; OMPL's console chatter is noise
+_seeded: list[int] = []
+
+
+def _seed_once(seed: int) -> None:
+    if not _seeded:
+        ou.RNG.setSeed(int(seed) & 0x7FFFFFFF)
+        _seeded.append(seed)
+
+
+class _CostIntegral(ob.OptimizationObjective):
+    """∫ cost ds + λ·length along straight motions; memoised so PRM*'s query reuses roadmap edges."""
+
+    def __init__(self, si: ob.SpaceInformation, field: CostField, length_weight: float, goal: np.ndarray,
+                 memo: bool) -> None:
+        super().__init__(si)
+        self.field = field
+        self.lam = length_weight
+        self.h = field.min_cost + length_weight  # cheapest cost per metre: admissible heuristic scale
+        self.gx, self.gy = float(goal[0]), float(goal[1])
+        self.memo: dict[tuple[float, float, float, float], float] | None = {} if memo else None
+
+    def segment(self, x0: float, y0: float, x1: float, y1: float) -> float:
+        if self.memo is not None:
+            key = (x0, y0, x1, y1) if (x0, y0) <= (x1, y1) else (x1, y1, x0, y0)
+            value = self.memo.get(key)
+            if value is None:
+                value = self.memo[key] = self.field.segment_cost(x0, y0, x1, y1) + self.lam * math.hypot(x1 - x0, y1 - y0)
+            return value
+        return self.field.segment_cost(x0, y0, x1, y1) + self.lam * math.hypot(x1 - x0, y1 - y0)
+
+    def stateCost(self, s: ob.State) -> ob.Cost:
+        r, c = self.field.cell(s[0], s[1])
+        return ob.Cost(float(self.field.data[r, c]) + self.lam)
+
+    def motionCost(self, s1: ob.State, s2: ob.State) -> ob.Cost:
+        return ob.Cost(self.segment(s1[0], s1[1], s2[0], s2[1]))
+
+    def motionCostHeuristic(self, s1: ob.State, s2: ob.State) -> ob.Cost:
+        return ob.Cost(self.h * math.hypot(s1[0] - s2[0], s1[1] - s2[1]))
+
+    def costToGo(self, s: ob.State, goal: ob.Goal) -> ob.Cost:
+        return ob.Cost(self.h * math.hypot(s[0] - self.gx, s[1] - self.gy))
+
+
+class _ExactMotionValidator(ob.MotionValidator):
+    def __init__(self, si: ob.SpaceInformation, field: CostField) -> None:
+        super().__init__(si)
+        self.field = field
+
+    def checkMotion(self, s1: ob.State, s2: ob.State, *last_valid: Any) -> bool:
+        if last_valid:  # the (s1, s2, lastValid) overload: no planner used here calls it
+            raise HybridnavError("OMPL called checkMotion with lastValid, which this validator does not fill; "
+                                 "use one of the registered ompl-* planners")
+        return self.field.segment_free(s1[0], s1[1], s2[0], s2[1])
+
+
+class OMPLPlanner(GlobalPlanner):
+    """Shared problem setup; subclasses pick the OMPL algorithm and its own parameters."""
+
+    algorithm: ClassVar[str] = ""
+
+    def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0) -> None:
+        if length_weight < 0 or not math.isfinite(length_weight):
+            raise HybridnavError(f"global_planner '{self.name}': length_weight must be >= 0, got {length_weight}")
+        self.length_weight = float(length_weight)
+        self.simplify = bool(simplify)
+        self.seed = int(seed)
+        self.last_stats: dict[str, Any] = {}
+
+    @property
+    def name(self) -> str:
+        return f"ompl-{self.algorithm.lower()}"
+
+    def _configure(self, planner: Any) -> None:
+        """Apply subclass parameters to the allocated OMPL planner."""
+
+    # ------------------------------------------------------------------ plan
+
+    def plan(self, cost: RasterMap, start: np.ndarray, goal: np.ndarray, time_budget: float) -> Route:
+        t0 = time.perf_counter()
+        self.last_stats = {"status": "Unknown status", "time": 0.0, "simplification_time": 0.0, "graph_states": 0}
+        if not time_budget > 0:
+            raise HybridnavError(f"global_planner '{self.name}': time_budget must be > 0 s, got {time_budget}")
+        field = CostField(cost, f"global_planner '{self.name}' cost map")
+        start, goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+        for label, p, status in (("start", start, "Invalid start"), ("goal", goal, "Invalid goal")):
+            if not field.inside(float(p[0]), float(p[1])):
+                self.last_stats["status"] = status
+                return Route.none(f"{label} {p.tolist()} is outside the map {cost.extent}", time.perf_counter() - t0)
+            if not field.state_free(float(p[0]), float(p[1])):
+                self.last_stats["status"] = status
+                return Route.none(f"{label} {p.tolist()} is in a lethal cell", time.perf_counter() - t0)
+        _seed_once(self.seed)
+
+        space = ob.RealVectorStateSpace(2)
+        bounds = ob.RealVectorBounds(2)
+        span = max(field.x_max - field.x_min, field.y_max - field.y_min)
+        bounds.setLow(0, field.x_min)
+        bounds.setHigh(0, field.x_max - 1e-9 * span)
+        bounds.setLow(1, field.y_min + 1e-9 * span)
+        bounds.setHigh(1, field.y_max)
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+        ss.setStateValidityChecker(lambda s: field.state_free(s[0], s[1]))
+        si = ss.getSpaceInformation()
+        validator = _ExactMotionValidator(si, field)
+        si.setMotionValidator(validator)
+        objective = _CostIntegral(si, field, self.length_weight, goal, memo=self.algorithm == "PRMstar")
+        ss.setOptimizationObjective(objective)
+        s_state, g_state = space.allocState(), space.allocState()
+        s_state[0], s_state[1] = float(start[0]), float(start[1])
+        g_state[0], g_state[1] = float(goal[0]), float(goal[1])
+        ss.setStartAndGoalStates(s_state, g_state)
+        planner = getattr(og, self.algorithm)(si)
+        self._configure(planner)
+        ss.setPlanner(planner)
+        ss.setup()
+
+        solve_t0 = time.perf_counter()
+        reserve = 0.05 * time_budget if self.simplify else 0.0  # the simplifier's share of the budget
+        waypoints, status = self._solve(ss, planner, objective, field, start, goal,
+                                        time_budget - reserve - (solve_t0 - t0))
+        solve_time = time.perf_counter() - solve_t0
+        self.last_stats.update(status=status, time=solve_time, graph_states=self._graph_states(planner, si))
+        if waypoints is None:
+            reason = ("only an approximate solution (goal not reached)" if status == "Approximate solution"
+                      else f"no route within the {time_budget:.3g} s budget ({status})")
+            return Route.none(reason, time.perf_counter() - t0)
+        self.last_stats["raw_cost"] = route_objective(field, waypoints, self.length_weight)
+        simp_t0 = time.perf_counter()
+        if self.simplify:
+            waypoints = self._simplify(ss, si, objective, waypoints, reserve)
+        self.last_stats["simplification_time"] = time.perf_counter() - simp_t0
+        total = route_objective(field, waypoints, self.length_weight)
+        if not math.isfinite(total):  # never expected: every motion was validated; refuse rather than lie
+            return Route.none("solution path failed the exact lethal-cell check", time.perf_counter() - t0)
+        return Route(waypoints, True, f"{self.name}: {status}", total, time.perf_counter() - t0)
+
+    def _solve(self, ss: og.SimpleSetup, planner: Any, objective: _CostIntegral, field: CostField,
+               start: np.ndarray, goal: np.ndarray, budget: float) -> tuple[np.ndarray | None, str]:
+        status = str(ss.solve(max(budget, 1e-3)))
+        if not ss.haveExactSolutionPath():
+            return None, "Approximate solution" if ss.haveSolutionPath() else status
+        return _path_xy(ss.getSolutionPath()), status
+
+    @staticmethod
+    def _graph_states(planner: Any, si: ob.SpaceInformation) -> int:
+        data = ob.PlannerData(si)
+        planner.getPlannerData(data)
+        return int(data.numVertices())
+
+    def _simplify(self, ss: og.SimpleSetup, si: ob.SpaceInformation, objective: _CostIntegral, waypoints: np.ndarray,
+                  max_time: float) -> np.ndarray:
+        """Cost-aware shortcutting until it stops helping or `max_time` runs out; keeps the cheaper path."""
+        path = og.PathGeometric(si)
+        state = si.allocState()
+        for x, y in waypoints:
+            state[0], state[1] = float(x), float(y)
+            path.append(state)
+        simplifier = og.PathSimplifier(si, ss.getProblemDefinition().getGoal(), objective)
+        before = path.cost(objective).value()
+        deadline = time.perf_counter() + max_time
+        while True:
+            simplifier.partialShortcutPath(path)
+            after = path.cost(objective).value()
+            if after > before - 1e-9 * max(1.0, abs(before)):
+                break
+            before = after
+            if time.perf_counter() >= deadline:
+                break
+        candidate = _path_xy(path)
+        old = route_objective(objective.field, waypoints, objective.lam)
+        new = route_objective(objective.field, candidate, objective.lam)
+        return candidate if new <= old else waypoints
+
+
+def route_objective(field: CostField, waypoints: np.ndarray, length_weight: float) -> float:
+    """The planners' objective for a polyline: exact cost integral + λ·length (inf if it crosses a lethal cell)."""
+    if not field.path_free(waypoints):
+        return math.inf
+    length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum()) if len(waypoints) > 1 else 0.0
+    return field.path_cost(waypoints) + length_weight * length
+
+
+def _path_xy(path: og.PathGeometric) -> np.ndarray:
+    return np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())], dtype=np.float64)
+
+
+# ---------------------------------------------------------------- the registered planners
+
+
+class RRTStar(OMPLPlanner):
+    """Asymptotically optimal tree; `max_edge` 0 keeps OMPL's default range (0.2 × map diagonal)."""
+
+    algorithm = "RRTstar"
+
+    def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0, max_edge: float = 0.0,
+                 goal_bias: float = 0.05) -> None:
+        super().__init__(length_weight, simplify, seed)
+        self.max_edge, self.goal_bias = float(max_edge), float(goal_bias)
+
+    def _configure(self, planner: Any) -> None:
+        if self.max_edge > 0:
+            planner.setRange(self.max_edge)
+        planner.setGoalBias(self.goal_bias)
+
+
+class InformedRRTStar(RRTStar):
+    """RRT* that samples only where a better route can still be (heuristic: cheapest cost × distance)."""
+
+    algorithm = "InformedRRTstar"
+
+
+class BITStar(OMPLPlanner):
+    """Batch Informed Trees: ordered search over batches of informed samples."""
+
+    algorithm = "BITstar"
+
+    def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0,
+                 samples_per_batch: int = 100) -> None:
+        super().__init__(length_weight, simplify, seed)
+        self.samples_per_batch = int(samples_per_batch)
+
+    def _configure(self, planner: Any) -> None:
+        planner.setSamplesPerBatch(self.samples_per_batch)
+
+
+class FMTStar(OMPLPlanner):
+    """Fast Marching Tree over a fixed sample set (not anytime: more samples, better and slower routes)."""
+
+    algorithm = "FMT"
+
+    def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0, samples: int = 300,
+                 heuristics: bool = False) -> None:
+        super().__init__(length_weight, simplify, seed)
+        self.samples, self.heuristics = int(samples), bool(heuristics)
+
+    @property
+    def name(self) -> str:
+        return "ompl-fmtstar"
+
+    def _configure(self, planner: Any) -> None:
+        planner.setNumSamples(self.samples)
+        planner.setHeuristics(self.heuristics)
+
+
+class RRTConnect(OMPLPlanner):
+    """Bidirectional RRT: fast first feasible route, no optimisation (the simplifier still lowers cost)."""
+
+    algorithm = "RRTConnect"
+
+    def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0, max_edge: float = 0.0) -> None:
+        super().__init__(length_weight, simplify, seed)
+        self.max_edge = float(max_edge)
+
+    def _configure(self, planner: Any) -> None:
+        if self.max_edge > 0:
+            planner.setRange(self.max_edge)
+
+
+class PRMStar(OMPLPlanner):
+    """PRM* roadmap built by OMPL; the start–goal query runs here.
+
+    OMPL's PRM::solve checks for solutions on a second thread that calls the objective; with a
+    Python objective that thread waits for the GIL the solving thread holds, and the call hangs.
+    So the roadmap grows single-threaded (`growRoadmap`, OMPL's k* = e(1 + 1/d)·log n neighbour rule),
+    start and goal join it the same way, and A* over the roadmap (edge weights memoised from the
+    objective OMPL already evaluated) finds the route.
+    """
+
+    algorithm = "PRMstar"
+
+    def _solve(self, ss: og.SimpleSetup, planner: Any, objective: _CostIntegral, field: CostField,
+               start: np.ndarray, goal: np.ndarray, budget: float) -> tuple[np.ndarray | None, str]:
+        t_end = time.perf_counter() + budget
+        planner.growRoadmap(max(0.7 * budget, 1e-3))  # leave time for the query
+        data = ob.PlannerData(ss.getSpaceInformation())
+        planner.getPlannerData(data)
+        n = int(data.numVertices())
+        xy = np.array([[data.getVertex(i).getState()[0], data.getVertex(i).getState()[1]] for i in range(n)]).reshape(-1, 2)
+        adjacency: list[list[int]] = [list(data.getEdges(i)) for i in range(n)]
+        k = max(1, math.ceil(math.e * 1.5 * math.log(max(n + 2, 2))))
+        s_idx, g_idx = n, n + 1
+        xy = np.vstack([xy, start, goal])
+        adjacency += [[], []]
+        if field.segment_free(*start, *goal):
+            adjacency[s_idx].append(g_idx)
+        for idx in (s_idx, g_idx):
+            d = np.hypot(*(xy[:n] - xy[idx]).T)
+            for j in np.argsort(d)[:k].tolist():
+                if field.segment_free(*xy[idx], *xy[j]):
+                    adjacency[idx].append(j)
+                    adjacency[j].append(idx)
+        route = _astar_roadmap(xy, adjacency, s_idx, g_idx, objective, t_end)
+        if route is None:
+            return None, "Timeout" if time.perf_counter() >= t_end else "Infeasible"
+        return xy[route], "Exact solution"
+
+    @staticmethod
+    def _graph_states(planner: Any, si: ob.SpaceInformation) -> int:
+        return int(planner.milestoneCount()) + 2
+
+
+def _astar_roadmap(xy: np.ndarray, adjacency: list[list[int]], s: int, g: int, objective: _CostIntegral,
+                   t_end: float) -> list[int] | None:
+    gx, gy = xy[g]
+    best = {s: 0.0}
+    parent = {s: -1}
+    heap = [(objective.h * math.hypot(xy[s, 0] - gx, xy[s, 1] - gy), 0.0, s)]
+    done: set[int] = set()
+    while heap:
+        _, cost, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        if u == g:
+            chain = [g]
+            while parent[chain[-1]] >= 0:
+                chain.append(parent[chain[-1]])
+            return chain[::-1]
+        if time.perf_counter() > t_end + 0.5:
+            return None
+        done.add(u)
+        ux, uy = xy[u]
+        for v in adjacency[u]:
+            if v in done:
+                continue
+            vx, vy = xy[v]
+            new = cost + objective.segment(float(ux), float(uy), float(vx), float(vy))
+            if new < best.get(v, math.inf):
+                best[v], parent[v] = new, u
+                heapq.heappush(heap, (new + objective.h * math.hypot(vx - gx, vy - gy), new, v))
+    return None
