@@ -23,16 +23,20 @@ from hybridnav.sim.world import MujocoOutdoorWorld  # noqa: E402
 from hybridnav.types import Command  # noqa: E402
 
 
-def drive_ms(world: MujocoOutdoorWorld, frames: int, render: bool) -> float:
-    """Median ms per step over a fixed wandering drive from the same start."""
+def drive_ms(world: MujocoOutdoorWorld, frames: int, render: bool) -> tuple[float, float]:
+    """Median wall and CPU ms per step over a fixed wandering drive from the same start.
+
+    CPU time (all threads, llvmpipe's included) is the steadier figure on a shared machine.
+    """
     world.reset(seed=0)
-    times = []
+    wall, cpu = [], []
     for k in range(frames):
         command = Command(1.2, 0.6 * math.sin(0.05 * k))
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         world.step(command, render=render)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e3
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return statistics.median(wall) * 1e3, statistics.median(cpu) * 1e3
 
 
 def drawn_geoms(world: MujocoOutdoorWorld) -> int:
@@ -47,14 +51,14 @@ def drawn_geoms(world: MujocoOutdoorWorld) -> int:
 
 
 def variant(label: str, frames: int, **params: object) -> float:
+    """Prints wall and CPU ms per frame; returns CPU ms, the figure the ratios use."""
     world = MujocoOutdoorWorld(**params)
     try:
-        with_render = drive_ms(world, frames, render=True)
-        without = drive_ms(world, frames, render=False)
-        frame = max(with_render - without, 1e-6)
-        print(f"{label:34s} {frame:7.2f} ms/frame {1e3 / frame:7.1f} fps   step {without:5.2f} ms   "
-              f"geoms {world.model.ngeom} drawn {drawn_geoms(world)}")
-        return frame
+        (wall_r, cpu_r), (wall_n, cpu_n) = drive_ms(world, frames, True), drive_ms(world, frames, False)
+        frame, frame_cpu = max(wall_r - wall_n, 1e-6), max(cpu_r - cpu_n, 1e-6)
+        print(f"{label:34s} wall {frame:7.2f} ms/frame ({1e3 / frame:6.1f} fps)  cpu {frame_cpu:7.2f} ms  "
+              f"step w/o render {wall_n:5.2f} ms  geoms {world.model.ngeom} drawn {drawn_geoms(world)}")
+        return frame_cpu
     finally:
         world.close()
 
@@ -71,8 +75,8 @@ def main() -> None:
     default = variant("default (shadows off, culling on)", args.frames, **base)
     shadows = variant("shadows on, culling on", args.frames, shadows=True, **base)
     no_cull = variant("shadows off, culling off", args.frames, cull_distance_m=math.inf, **base)
-    print(f"ratio shadows on / off        {shadows / default:5.2f}x")
-    print(f"ratio culling off / on        {no_cull / default:5.2f}x")
+    print(f"ratio shadows on / off (cpu)  {shadows / default:5.2f}x")
+    print(f"ratio culling off / on (cpu)  {no_cull / default:5.2f}x")
 
     for resolution in (0.5, 0.25):
         world = MujocoOutdoorWorld(overhead_resolution=resolution, **base)
@@ -98,7 +102,7 @@ def main() -> None:
         mujoco.mj_step(model, data)
     step_ms = (time.perf_counter() - start) / n * 1e3
     print(f"world build {build_s * 1e3:.0f} ms; mj_step {step_ms:.4f} ms "
-          f"({world._substeps} per {world.dt} s world step); frame / mj_step = {default / step_ms:.0f}x")
+          f"({world._substeps} per {world.dt} s world step); frame cpu / mj_step = {default / step_ms:.0f}x")
     world.close()
 
 

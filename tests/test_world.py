@@ -298,3 +298,12 @@ def test_step_before_reset_is_an_error():
     w = MujocoOutdoorWorld(world_seed=0, size_m=SIZE)
     with pytest.raises(HybridnavError, match="reset"):
         w.step(Command(1.0, 0.0))
+
+
+def test_dt_sets_simulated_time_per_step():
+    w = MujocoOutdoorWorld(world_seed=0, size_m=SIZE, dt=0.125)
+    w.reset(seed=0)
+    for _ in range(4):
+        _, info = w.step(Command(0.5, 0.0), render=False)
+    assert info["time"] == pytest.approx(0.5, abs=1e-9)
+    w.close()
