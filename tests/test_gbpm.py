@@ -11,12 +11,22 @@ from torch import nn
 from hybridnav import registry
 from hybridnav.data.gbpm_tiles import CoverageWorld, GBPMTiles, coverage_mask
 from hybridnav.errors import HybridnavError
-from hybridnav.models.gbpm import GBPM, GBPMGlobalModel, focal_loss, tiled_predict
+from hybridnav.models.gbpm import GBPM, GBPMGlobalModel, coverage_auroc, evaluate, focal_loss, tiled_predict
 from hybridnav.models.oracle import GroundTruthGlobalModel
 from hybridnav.train.checkpoint import save_checkpoint
 from hybridnav.types import GeoReference, RasterMap
 
 GEO = GeoReference(37.9, -122.3)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """These nets are tiny: on a shared, loaded CPU, torch's worker threads only contend (a 2 s
+    training took a minute with 2 threads under load)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def _smooth_image(h, w, seed=0):
@@ -229,6 +239,7 @@ def test_ground_truth_oracle_maps_cost_to_probability():
     cost = np.array([[0.0, 0.25, 1.0], [0.5, 1.0, 0.1]], dtype=np.float32)
     grid = RasterMap(cost, 1.0, 0.0, 2.0, GEO)
     oracle = registry.create("global_model", "ground-truth")
+    assert isinstance(oracle, GroundTruthGlobalModel)
     overhead = grid.with_data(np.zeros((2, 3, 3), np.uint8))
     with pytest.raises(HybridnavError, match="before observe_world"):
         oracle.predict(overhead)
@@ -243,3 +254,21 @@ def test_ground_truth_oracle_maps_cost_to_probability():
     assert np.allclose(p[:2, :2], 1.0) and np.allclose(p[2:, 2:4], 0.0) and np.allclose(p[:, 6:], 0.0)
     with pytest.raises(HybridnavError, match="NaN"):
         oracle.observe_world(_FakeWorld(grid.with_data(np.full((2, 3), np.nan))))
+
+
+def test_coverage_auroc_against_pairwise_counting():
+    rng = np.random.default_rng(0)
+    prob = (rng.integers(0, 100, 300) + 0.5) / 100  # many ties, each value inside its own bin
+    mask = rng.random(300) < 0.3
+    pos, neg = prob[mask], prob[~mask]
+    pairwise = ((pos[:, None] > neg[None, :]) + 0.5 * (pos[:, None] == neg[None, :])).mean()
+    assert coverage_auroc(prob, mask, bins=100) == pytest.approx(pairwise, abs=1e-9)
+    assert coverage_auroc(mask.astype(float), mask) == 1.0
+    assert np.isnan(coverage_auroc(prob, np.zeros(300, bool)))
+
+
+def test_trainer_hook_scores_the_overfitted_model_high(trained):
+    model, world, _, _ = trained
+    data = GBPMTiles.from_worlds([world], tile=32, tiles_per_epoch=1, test_fraction=0.0)
+    data.test_regions = data.train_regions  # score the training map itself: overfitting means ~1
+    assert evaluate(model, data, torch.device("cpu"))["test_auroc"] > 0.95

@@ -115,6 +115,34 @@ class GBPM(nn.Module):
         return {"base_width": self.base_width, "depth": self.depth, "alpha": self.alpha, "gamma": self.gamma}
 
 
+def coverage_auroc(prob: np.ndarray, mask: np.ndarray, bins: int = 4096) -> float:
+    """Chance that a driven pixel scores above an undriven one (ties count half).
+
+    Threshold-free, like the way the map is used; histogram-based so whole test sets fit in memory.
+    NaN when either class is absent.
+    """
+    idx = np.clip((np.asarray(prob, dtype=np.float64).ravel() * bins).astype(np.int64), 0, bins - 1)
+    fg = np.asarray(mask, dtype=bool).ravel()
+    pos = np.bincount(idx[fg], minlength=bins).astype(np.float64)
+    neg = np.bincount(idx[~fg], minlength=bins).astype(np.float64)
+    if pos.sum() == 0 or neg.sum() == 0:
+        return float("nan")
+    below = np.cumsum(neg) - neg
+    return float((pos * (below + 0.5 * neg)).sum() / (pos.sum() * neg.sum()))
+
+
+def evaluate(model: GBPM, data: Any, device: torch.device) -> dict[str, float]:
+    """Trainer hook: pixel AUROC of driven vs undriven cells over the held-out tiles."""
+    probs, masks = [], []
+    with torch.no_grad():
+        for batch in data.test_batches(8):
+            probs.append(torch.sigmoid(model(batch["image"].to(device))).float().cpu().numpy())
+            masks.append(batch["mask"].numpy() > 0.5)
+    if not probs:
+        return {}
+    return {"test_auroc": coverage_auroc(np.concatenate(probs), np.concatenate(masks))}
+
+
 def _ramp(tile: int, overlap: int) -> np.ndarray:
     """1-D window: 0 over the outer quarter of the overlap, raised cosine over its middle half, 1 inside.
 
