@@ -120,7 +120,7 @@ def build_mjcf(layout: Layout, opts: SceneOptions) -> str:
     fog = opts.haze_m or (FAR_M, FAR_M)
     return f"""<mujoco model="outdoor_{layout.seed}">
   <compiler angle="radian"/>
-  <option timestep="{opts.timestep:.6f}" gravity="0 0 0" integrator="implicitfast"/>
+  <option timestep="{opts.timestep!r}" gravity="0 0 0" integrator="implicitfast"/>
   <statistic extent="{EXTENT}" center="0 0 0"/>
   <visual>
     <quality {shadow}/>
