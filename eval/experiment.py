@@ -100,6 +100,7 @@ class ScenarioSpec:
     leg_min_m: float = 8.0
     leg_max_m: float = 16.0
     min_turn_deg: float = 60.0
+    canopy_target: float = 0.3  # share of the route to lay under tree canopy (hidden from the overhead map)
     time_limit_s: float = 60.0
     success_radius_m: float = 2.0
     waypoint_radius_m: float = 2.0
@@ -108,7 +109,8 @@ class ScenarioSpec:
 
     def sampling_key(self) -> str:
         """What decides start and goals; scenarios differing only in degradation knobs draw the same episodes."""
-        keys = ("kind", "min_distance_m", "max_distance_m", "route_length_m", "leg_min_m", "leg_max_m", "min_turn_deg")
+        keys = ("kind", "min_distance_m", "max_distance_m", "route_length_m", "leg_min_m", "leg_max_m", "min_turn_deg",
+                "canopy_target")
         return json.dumps({k: getattr(self, k) for k in keys}, sort_keys=True)
 
     def to_dict(self) -> dict[str, Any]:
@@ -189,6 +191,7 @@ AGENT_FIELDS = {"name": str, "local_model": str | dict, "global_model": str | di
                 "goal_image": bool}
 SCENARIO_FIELDS = {"name": str, "kind": str, "difficulty": str, "min_distance_m": float, "max_distance_m": float,
                    "route_length_m": float, "leg_min_m": float, "leg_max_m": float, "min_turn_deg": float,
+                   "canopy_target": float,
                    "time_limit_s": float, "success_radius_m": float, "waypoint_radius_m": float,
                    "stop_on_collision": bool, "world": dict}
 
@@ -263,6 +266,8 @@ def _scenario(table: Any, where: str, world: ComponentSpec) -> ScenarioSpec:
         _positive(table, key, where)
     if table.get("min_distance_m", 4.0) >= table.get("max_distance_m", 10.0):
         raise HybridnavError(f"{where}: key 'min_distance_m' must be below 'max_distance_m'")
+    if not 0.0 <= table.get("canopy_target", 0.3) <= 1.0:
+        raise HybridnavError(f"{where}: key 'canopy_target' must be a share in [0, 1]")
     if table.get("leg_min_m", 8.0) > table.get("leg_max_m", 16.0):
         raise HybridnavError(f"{where}: key 'leg_min_m' must not exceed 'leg_max_m'")
     from hybridnav.registry import get

@@ -23,6 +23,7 @@ ROBOT_CLEARANCE_M = 0.4  # half the robot's width: centres closer than this to a
 LETHAL_COST = 0.999  # cost-grid cells at or above this are obstacles
 EDGE_MARGIN_M = 3.0
 MAX_TRIES = 400
+MAX_TURN_DEG = 120.0  # sharper than this reads as doubling back, not as a turn
 
 
 def derive_seed(*parts: object) -> int:
@@ -75,14 +76,14 @@ class FreeSpace:
         jitter = rng.uniform(-0.5, 0.5, size=2) * self.grid.resolution
         return self.grid.pixel_to_world(rc) + jitter
 
-    def shortest(self, a: np.ndarray, b: np.ndarray) -> float | None:
-        """Route length a → b on free ground, or None if unreachable. Straight line when it is free."""
+    def shortest(self, a: np.ndarray, b: np.ndarray) -> tuple[float, str] | None:
+        """(route length a → b on free ground, how it was found), or None if unreachable."""
         if self.segment_free(a, b):
-            return float(np.linalg.norm(b - a))
+            return float(np.linalg.norm(b - a)), "straight line (free)"
         if self.planner is None:
             return None
         route = self.planner.plan(self.cost, a.copy(), b.copy(), 5.0)
-        return route.length if route.found else None
+        return (route.length, "grid planner") if route.found else None
 
 
 def _canopies(world: World) -> np.ndarray:
@@ -107,22 +108,21 @@ def _exploration(spec: ScenarioSpec, space: FreeSpace, rng: np.random.Generator)
         goal = start + d * np.array([math.cos(bearing), math.sin(bearing)])
         if not space.is_free(goal):
             continue
-        length = space.shortest(start, goal)
-        if length is None:
+        found = space.shortest(start, goal)
+        if found is None:
             continue
-        source = "grid planner" if space.planner is not None else "straight line"
-        return start, goal[None], length, source
+        return start, goal[None], found[0], found[1]
     raise HybridnavError(f"scenario '{spec.name}': no reachable start/goal pair {spec.min_distance_m}-"
                          f"{spec.max_distance_m} m apart in {MAX_TRIES} tries; use a larger world or a shorter band")
 
 
 def _route(spec: ScenarioSpec, space: FreeSpace, canopies: np.ndarray, rng: np.random.Generator
            ) -> tuple[np.ndarray, np.ndarray, float, float]:
-    """Straight free legs with sharp turns between them, preferring legs that pass under canopy.
+    """Straight free legs with sharp turns between them, a `canopy_target` share of them under canopy.
 
     Straight legs keep each turn exactly as sharp as drawn, and make the shortest path the route itself.
     """
-    min_turn, max_turn = math.radians(spec.min_turn_deg), math.radians(150.0)
+    min_turn, max_turn = math.radians(spec.min_turn_deg), math.radians(max(spec.min_turn_deg, MAX_TURN_DEG))
     anchors = canopies[:, :2] if len(canopies) else None
     for _ in range(MAX_TRIES // 8):
         start = space.sample_point(rng)
@@ -143,14 +143,17 @@ def _route(spec: ScenarioSpec, space: FreeSpace, canopies: np.ndarray, rng: np.r
                 if length < 0.5 * spec.leg_min_m or not space.segment_free(points[-1], end):
                     continue
                 samples = points[-1][None] + np.linspace(0, 1, 20)[:, None] * (end - points[-1])[None]
-                score = float(_under_canopy(samples, canopies).mean()) + rng.uniform(0.0, 0.05)
+                cover = float(_under_canopy(samples, canopies).mean())
+                # Steer the covered share towards the target: seek canopy while below it, open ground above.
+                wants_canopy = covered < spec.canopy_target * max(total + length, 1e-6)
+                score = (cover if wants_canopy else 1.0 - cover) + rng.uniform(0.0, 0.05)
                 if score > best_score:
-                    best, best_score, best_h, best_len = end, score, h, length
+                    best, best_score, best_h, best_len, best_cover = end, score, h, length, cover
             if best is None:
                 break
             points.append(best)
             heading, total = best_h, total + best_len
-            covered += best_len * max(best_score - 0.05, 0.0)
+            covered += best_len * best_cover
         if total >= spec.route_length_m - 1e-6 and len(points) >= 3 and (anchors is None or covered > 0.0):
             route = np.array(points)
             dense = np.concatenate([a[None] + np.linspace(0, 1, 40, endpoint=False)[:, None] * (b - a)[None]
