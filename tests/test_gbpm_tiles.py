@@ -130,8 +130,10 @@ def test_several_worlds_hold_out_whole_worlds_and_bias_towards_driven_cells():
     assert len(data.test_tiles()) == 4 * 6
     for batch in data.train_batches(0, 40, seed=0):
         assert (batch["mask"].flatten(1).sum(1) > 0).all()  # every tile shows driven ground
+    narrow = GBPMTiles.from_worlds([_column_world(w=100)], tile=32, test_fraction=0.2)  # strip widened to a tile
+    assert [(g.c0, g.c1) for g in narrow.train_regions + narrow.test_regions] == [(0, 68), (68, 100)]
     with pytest.raises(HybridnavError, match="smaller than the tile"):
-        GBPMTiles.from_worlds([_column_world(w=100)], tile=32, test_fraction=0.2)
+        GBPMTiles.from_worlds([_column_world(w=60)], tile=32, test_fraction=0.2)
 
 
 # ---------------------------------------------------------------------------------------------- data dir

@@ -7,7 +7,8 @@ at speed); everything else is background.
 
 Tiles are drawn at random per epoch (a share of them centred on driven cells, since most of a map
 was never visited), flipped and rotated together with their mask, and fully determined by
-(epoch, seed). The test split is whole held-out worlds, or with a single world its eastern strip.
+(epoch, seed). The test split is whole held-out worlds (the last seeds), or with a single world its
+eastern strip (test_fraction of its width, at least one tile).
 """
 
 from __future__ import annotations
@@ -183,7 +184,7 @@ class GBPMTiles:
             n_test = min(len(whole) - 1, max(1, round(test_fraction * len(whole))))
             return whole[:-n_test], whole[-n_test:]
         r = whole[0]
-        cut = r.c1 - max(1, round(test_fraction * r.c1))
+        cut = r.c1 - max(self.tile, round(test_fraction * r.c1))  # the strip holds at least one tile
         return [_Region(0, r.r0, r.r1, 0, cut)], [_Region(0, r.r0, r.r1, cut, r.c1)]
 
     def _crop(self, region: _Region, r: int, c: int) -> tuple[np.ndarray, np.ndarray]:
