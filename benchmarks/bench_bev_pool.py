@@ -62,10 +62,15 @@ def run(name: str, cameras: list[CameraModel], grid: BEVGrid, bins: DepthBins, c
     def naive() -> torch.Tensor:
         return bev_pool_naive(depth, feat, cameras, grid, bins)
 
+    # A fixed upstream gradient, so the timing is the pooling's backward and not a loss over the grid.
+    # Both outputs are (B, C, NX, NY) views of channels-last memory, and so is the gradient that the
+    # convolution after the pooling hands back; the upstream gradient here has that layout too.
+    upstream = torch.randn(batch, grid.nx, grid.ny, channels, generator=gen).permute(0, 3, 1, 2)
+
     def train_step(fn: Callable[[], torch.Tensor]) -> Callable[[], None]:
         def step() -> None:
             depth.grad = feat.grad = None
-            fn().square().sum().backward()
+            fn().backward(upstream)
         return step
 
     err = (fast() - naive()).abs().max().item()
