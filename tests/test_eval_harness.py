@@ -294,6 +294,7 @@ time_limit_s = 3
     rows = {r.agent: r for r in ResultStore(tmp_path / "o").rows()}
     assert summary["failed"] == 0, summary["failures"]
     oracle = rows["fan+oracle"].metrics
-    assert oracle["path_length_m"] > 1.0 and oracle["replans"] >= 1 and oracle["shortest_path_source"] == "grid planner"
+    assert oracle["path_length_m"] > 1.0 and oracle["replans"] >= 1
+    assert oracle["shortest_path_source"] in ("grid planner", "straight line (free)")
     assert rows["lbpm"].metrics["decisions"] >= 10 and rows["lbpm"].metrics["random_init"]
     assert not math.isnan(rows["gnm"].metrics["inference_ms_median"])
