@@ -247,6 +247,13 @@ tracker = "fake-pursuit"
     run_sweep(write_config(tmp_path, agents, seeds=1), tmp_path / "o", workers=0, record=True)
     rrd = tmp_path / "o" / "recordings" / "planned__easy__0.rrd"
     assert rrd.is_file() and rrd.stat().st_size > 10_000
+    rerun_cli = Path(sys.executable).with_name("rerun")
+    if rerun_cli.exists():  # the SDK's own reader lists what the file holds
+        listing = subprocess.run([str(rerun_cli), "rrd", "print", str(rrd)], capture_output=True, text=True,
+                                 timeout=60).stdout
+        for entity in ("/camera/rgb", "/bev/features", "/maps/gbpm", "/world/candidates", "/world/chosen",
+                       "/world/route", "/world/robot"):
+            assert entity in listing, entity
 
 
 # ------------------------------------------------------------------------------------------ real components
