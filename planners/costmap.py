@@ -144,6 +144,7 @@ class CostField:
         self.y_min = self.y_max - self.h * self.res
         finite = data[~self.lethal]
         self.min_cost = float(finite.min()) if finite.size else math.inf
+        _segment_integral(data, 0.0, 0.0, 0.0, 0.0, self.res)  # load the compiled kernel before any timing
 
     def inside(self, x: float, y: float) -> bool:
         return self.x_min <= x < self.x_max and self.y_min < y <= self.y_max

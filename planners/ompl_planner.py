@@ -160,13 +160,14 @@ class OMPLPlanner(GlobalPlanner):
 
         solve_t0 = time.perf_counter()
         reserve = 0.05 * time_budget if self.simplify else 0.0  # the simplifier's share of the budget
-        waypoints, status = self._solve(ss, planner, objective, field, start, goal,
-                                        time_budget - reserve - (solve_t0 - t0))
+        # The budget bounds the search; the one-off numba start-up on a process's first plan (~1 s) and
+        # the problem setup are outside it but inside the reported planning_time.
+        waypoints, status = self._solve(ss, planner, objective, field, start, goal, time_budget - reserve)
         solve_time = time.perf_counter() - solve_t0
         self.last_stats.update(status=status, time=solve_time, graph_states=self._graph_states(planner, si))
         if waypoints is None:
-            reason = ("only an approximate solution (goal not reached)" if status == "Approximate solution"
-                      else f"no route within the {time_budget:.3g} s budget ({status})")
+            detail = "only an approximate solution, goal not reached" if status == "Approximate solution" else status
+            reason = f"no route within the {time_budget:.3g} s budget ({detail})"
             return Route.none(reason, time.perf_counter() - t0)
         self.last_stats["raw_cost"] = route_objective(field, waypoints, self.length_weight)
         simp_t0 = time.perf_counter()
@@ -265,6 +266,9 @@ class BITStar(OMPLPlanner):
 
     def _configure(self, planner: Any) -> None:
         planner.setSamplesPerBatch(self.samples_per_batch)
+        # Graph pruning is off: with it, ompl 2.0.1's BIT* intermittently follows a pruned parent in
+        # bestPathFromGoalToStart and segfaults (seen here; upstream ompl issues #949 and #1317).
+        planner.setPruning(False)
 
 
 class FMTStar(OMPLPlanner):
