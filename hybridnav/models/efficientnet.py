@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from hybridnav.errors import HybridnavError
@@ -48,8 +49,11 @@ class SqueezeExcite(nn.Module):
         self.conv_expand = nn.Conv2d(reduced, channels, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        s = self.conv_expand(self.act(self.conv_reduce(x.mean((2, 3), keepdim=True))))
-        return x * s.sigmoid()
+        # The 1x1 convs act on a 1x1 map: as matrix products they skip the slow generic conv path
+        # (about a quarter of a one-image CPU step), while the weights keep timm's conv layout.
+        s = F.linear(x.mean((2, 3)), self.conv_reduce.weight.flatten(1), self.conv_reduce.bias)
+        s = F.linear(self.act(s), self.conv_expand.weight.flatten(1), self.conv_expand.bias)
+        return x * s.sigmoid()[:, :, None, None]
 
 
 class MBConv(nn.Module):
