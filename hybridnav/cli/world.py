@@ -34,7 +34,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise HybridnavError(f"{out}: cannot create the output directory ({exc.strerror}); pass a writable --out") from exc
+        raise HybridnavError(f"{out}: cannot create the output directory ({exc.strerror}); "
+                             "pass a writable --out") from exc
     world = MujocoOutdoorWorld(world_seed=args.seed, size_m=args.size, overhead_resolution=args.resolution,
                                image_width=args.width, image_height=args.height)
     try:

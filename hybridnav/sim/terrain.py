@@ -272,7 +272,8 @@ def _make_blocks(rng: np.random.Generator, half: float, paths: list[TrailPath]) 
     return blocks
 
 
-def _free_of(c: np.ndarray, r: float, blocks: list[Block], others: list[tuple[float, float, float]], gap: float) -> bool:
+def _free_of(c: np.ndarray, r: float, blocks: list[Block], others: list[tuple[float, float, float]],
+             gap: float) -> bool:
     if blocks:
         boxes = np.array([(b.x, b.y, b.half_x, b.half_y, b.yaw) for b in blocks])
         if box_sdf(c[None], boxes).min() < r + 1.5:

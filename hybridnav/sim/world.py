@@ -57,10 +57,11 @@ class MujocoOutdoorWorld(World):
         _check_positive(size_m=size_m, dt=dt, overhead_resolution=overhead_resolution, max_speed=max_speed,
                         max_omega=max_omega)
         if not cull_distance_m > 0:  # inf is allowed: it switches culling off
-            raise HybridnavError(f"world parameter cull_distance_m = {cull_distance_m!r}: must be > 0 (inf disables culling)")
+            raise HybridnavError(f"world parameter cull_distance_m = {cull_distance_m!r}: must be > 0 "
+                                 "(inf disables culling)")
         _check_nonnegative(gnss_noise_m=gnss_noise_m, misregistration_m=misregistration_m)
         if size_m < 20.0:
-            raise HybridnavError(f"size_m = {size_m}: a world must be at least 20 m across; raise size_m")
+            raise HybridnavError(f"world parameter size_m = {size_m}: a world must be at least 20 m across")
         if not 0.05 <= overhead_resolution <= 10.0:
             raise HybridnavError(f"world parameter overhead_resolution = {overhead_resolution}: use 0.05 to 10 m/px")
         self.world_seed = int(world_seed)
@@ -125,7 +126,8 @@ class MujocoOutdoorWorld(World):
                              "widen the region or lower the margin")
 
     # ----------------------------------------------------------------- episode
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Observation, dict[str, Any]]:
+    def reset(self, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[Observation, dict[str, Any]]:
         if seed is not None:
             self._episode_rng = np.random.default_rng([self.world_seed, 0xE915, int(seed)])
         rng = self._episode_rng
