@@ -278,8 +278,12 @@ def _scenario(table: Any, where: str, world: ComponentSpec) -> ScenarioSpec:
 
 def load_experiment(path: str | Path) -> Experiment:
     """Parse and fully validate an experiment file (components checked against the registry)."""
-    path = Path(path)
-    doc = load_toml(path)
+    return parse_experiment(load_toml(path), Path(path))
+
+
+def parse_experiment(doc: dict[str, Any], path: Path) -> Experiment:
+    """Validate an experiment given as the TOML's tables (e.g. built by `hybridnav reproduce`);
+    `path` names it in errors and relative paths in it resolve against the working directory."""
     check_table(doc, {"experiment": dict, "world": str | dict, "agents": list, "scenarios": list}, str(path),
                 required=("world", "agents", "scenarios"))
     head = check_table(doc.get("experiment", {}), EXPERIMENT_FIELDS, f"{path}: [experiment]")
