@@ -243,3 +243,11 @@ def load_training_state(out_dir: str | Path) -> TrainingState:
             raise HybridnavError(f"{opt_path}: optimizer state unreadable ({exc.__class__.__name__}); "
                                  f"delete {out_dir} to train from scratch") from exc
     return TrainingState(ckpt, optimizer, trainer)
+
+
+def trainer_info(path: str | Path) -> dict[str, Any]:
+    """trainer.json of a checkpoint (epoch, history, settings); {} for one saved outside the trainer."""
+    ckpt = resolve(path)
+    if not (ckpt / TRAINER).is_file():
+        return {}
+    return _read_json(ckpt / TRAINER, "retrain into a fresh --out directory")

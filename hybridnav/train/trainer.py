@@ -171,7 +171,7 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
             for batch in data.train_batches(epoch, batch_size, seed):
                 with _autocast(dev, bf16):
                     loss, parts = model.loss(to_device(batch, dev, channels_last))
-                value = float(loss)
+                value = float(loss.detach())
                 if not math.isfinite(value):
                     raise HybridnavError(f"{model_name}: training loss became {value} at epoch {epoch + 1} step "
                                          f"{steps + 1}; lower --lr (now {lr}) or check the data for NaN labels")

@@ -1,0 +1,128 @@
+"""GNM (Shah et al., "GNM: A General Navigation Model to Drive Any Robot", 2023), as published.
+
+Architecture (drive-any-robot / visualnav-transformer `gnm.py`, REFERENCE.md):
+- observation branch: context (P = 5) + current frames stacked on channels (18 ch) → MobileNetV2
+  → 1280 → Linear 1024 + ReLU;
+- goal branch: the same 6 frames + the goal (21 ch) → MobileNetV2 → 1280 → 1024 → 1024 (ReLU each);
+- trunk 2048 → 256 → 32 (ReLU), heads distance Linear(32→1) and actions Linear(32→H·4), with
+  x, y cumulatively summed (deltas → waypoints) and (cos, sin) normalised to unit length.
+Loss: α·1e-2·MSE(distance) + (1−α)·masked MSE(actions), α = 0.5, actions in units of the
+metric waypoint spacing (0.25 m), as GNM normalises them. Only the input size differs from the
+published configs (128×96 instead of 85×64), as the Dual-BEV paper did for all models.
+
+GNM is deterministic and always needs a goal image: it has no exploration mode and predicts no
+GNSS offset. `propose` therefore returns ONE candidate whatever K is (K copies would pretend a
+choice the selector does not have), its gnss_offset is NaN (not predicted), and goal=None raises.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from hybridnav.data.batch import gather
+from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import LocalModel
+from hybridnav.models.mobilenet import MobileNetEncoder, check_frames, init_weights, propose_frames
+from hybridnav.types import Candidates
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean squared error over samples with mask 1 (0 when none are masked in)."""
+    per_sample = (pred - target).pow(2).flatten(1).mean(dim=1)
+    return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+def actions_from_raw(raw: torch.Tensor, horizon: int) -> torch.Tensor:
+    """(B, H·4) head output → (B, H, 4) waypoints: cumulative x, y; unit-length (cos, sin)."""
+    raw = raw.reshape(raw.shape[0], horizon, 4)
+    return torch.cat([torch.cumsum(raw[..., :2], dim=1), F.normalize(raw[..., 2:], dim=-1)], dim=-1)
+
+
+def waypoint_targets(waypoints: torch.Tensor, spacing: float) -> torch.Tensor:
+    """Metric (x, y, cos, sin) labels → x, y in units of the waypoint spacing (GNM's normalisation)."""
+    return torch.cat([waypoints[..., :2] / spacing, waypoints[..., 2:]], dim=-1)
+
+
+class GNM(nn.Module, LocalModel):
+    """Stacked-frame goal-conditioned distance and action model."""
+
+    def __init__(self, context_size: int = 5, horizon: int = 5, width_mult: float = 1.0, last_channel: int = 1280,
+                 obs_encoding_size: int = 1024, goal_encoding_size: int = 1024, alpha: float = 0.5,
+                 waypoint_spacing: float = 0.25, image_width: int = 128, image_height: int = 96) -> None:
+        super().__init__()
+        if context_size < 0 or horizon < 1 or not 0.0 <= alpha <= 1.0 or waypoint_spacing <= 0:
+            raise HybridnavError(f"gnm: need context_size >= 0, horizon >= 1, 0 <= alpha <= 1, waypoint_spacing > 0; "
+                                 f"got {context_size}, {horizon}, {alpha}, {waypoint_spacing}")
+        self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        self.context_size = context_size
+        self.horizon = horizon
+        self.alpha = alpha
+        self.waypoint_spacing = waypoint_spacing
+        self.image_width, self.image_height = image_width, image_height
+        self.obs_encoder = MobileNetEncoder(context_size + 1, width_mult, last_channel)
+        self.goal_encoder = MobileNetEncoder(context_size + 2, width_mult, last_channel)
+        self.compress_obs = nn.Sequential(nn.Linear(self.obs_encoder.out_dim, obs_encoding_size), nn.ReLU())
+        self.compress_goal = nn.Sequential(
+            nn.Linear(self.goal_encoder.out_dim, goal_encoding_size), nn.ReLU(),
+            nn.Linear(goal_encoding_size, goal_encoding_size), nn.ReLU(),
+        )
+        self.trunk = nn.Sequential(nn.Linear(obs_encoding_size + goal_encoding_size, 256), nn.ReLU(),
+                                   nn.Linear(256, 32), nn.ReLU())
+        self.distance_head = nn.Linear(32, 1)
+        self.action_head = nn.Linear(32, horizon * 4)
+        init_weights(nn.ModuleList([self.compress_obs, self.compress_goal, self.trunk,
+                                    self.distance_head, self.action_head]))
+
+    def config(self) -> dict[str, Any]:
+        return dict(self._config)
+
+    def forward(self, obs_stack: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """obs_stack (B, 3·(P+1), H, W), goal (B, 3, H, W) → distance (B,), actions (B, H, 4) in spacing units."""
+        obs = self.compress_obs(self.obs_encoder(obs_stack))
+        goal_feat = self.compress_goal(self.goal_encoder(torch.cat([obs_stack, goal], dim=1)))
+        z = self.trunk(torch.cat([obs, goal_feat], dim=1))
+        return self.distance_head(z).squeeze(-1), actions_from_raw(self.action_head(z), self.horizon)
+
+    def _inputs(self, batch: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
+        check_frames(batch["frames"], self.image_width, self.image_height, "gnm")
+        if batch["context_idx"].shape[1] != self.context_size:
+            raise HybridnavError(f"gnm: batch has {batch['context_idx'].shape[1]} context frames, the model takes "
+                                 f"{self.context_size}; build the SampleIndex with context_size={self.context_size}")
+        context, current, goal = gather(batch)
+        return torch.cat([context.flatten(1, 2), current], dim=1), goal
+
+    def loss(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
+        distance, actions = self(*self._inputs(batch))
+        dist_loss = F.mse_loss(distance, batch["distance"].float())
+        action_loss = masked_mse(actions, waypoint_targets(batch["waypoints"], self.waypoint_spacing),
+                                 batch["action_mask"].float())
+        loss = self.alpha * 1e-2 * dist_loss + (1.0 - self.alpha) * action_loss
+        return loss, {"distance_mse": float(dist_loss.detach()), "action_mse": float(action_loss.detach())}
+
+    def predict_distance(self, batch: dict[str, Any]) -> torch.Tensor:
+        return self(*self._inputs(batch))[0]
+
+    @torch.no_grad()
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int) -> Candidates:
+        """One deterministic candidate toward the goal image (see the module docstring for why one)."""
+        if goal is None:
+            raise HybridnavError("gnm: goal=None asks for exploration, which GNM does not have (it needs a goal "
+                                 "image); give it a goal image, or use lbpm/viking for exploration")
+        device = next(self.parameters()).device
+        frames = torch.cat([
+            propose_frames(images, count, self.image_width, self.image_height, f"gnm.propose {name}", device)
+            for name, images, count in (("context", context, self.context_size), ("current", current, 1),
+                                        ("goal", goal, 1))])
+        was_training = self.training
+        self.eval()
+        distance, actions = self(frames[:-1].reshape(1, -1, *frames.shape[-2:]), frames[-1:])
+        self.train(was_training)
+        waypoints = actions.cpu().numpy().astype(np.float64)
+        waypoints[..., :2] *= self.waypoint_spacing
+        return Candidates(waypoints=waypoints, distance=distance.cpu().numpy().astype(np.float64),
+                          gnss_offset=np.full((1, 2), np.nan))
