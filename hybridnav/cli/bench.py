@@ -1,0 +1,43 @@
+"""`hybridnav bench planners`: the global-planner benchmark (OMPL database, tables, route images)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from planners.benchmark import DEFAULT_PLANNERS, BenchmarkConfig, run_benchmark
+from planners.costmap import CostTransform
+
+
+def run_planners(args: argparse.Namespace) -> int:
+    cfg = BenchmarkConfig(
+        out=Path(args.out), worlds=args.worlds, pairs=args.pairs, time_budget=args.time_budget,
+        planners=[p.strip() for p in args.planners.split(",") if p.strip()], gbpm=args.gbpm, source=args.source,
+        seed=args.seed, world_size_m=args.world_size, min_distance_m=args.min_distance,
+        transform=CostTransform(weight=args.cost_weight, p_lethal=args.p_lethal),
+    )
+    summary = run_benchmark(cfg)
+    print(summary.read_text(), end="")
+    print(f"wrote {summary}, {summary.with_suffix('.csv')}, {cfg.out / 'results.db'} (Planner Arena) and route PNGs")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks (planners)")
+    verbs = p.add_subparsers(dest="bench_command", required=True)
+    b = verbs.add_parser("planners", help="global planners on random start-goal pairs of generated worlds",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    b.add_argument("--worlds", type=int, default=2, help="number of worlds (seeds seed..seed+N-1)")
+    b.add_argument("--pairs", type=int, default=5, help="start-goal pairs per world")
+    b.add_argument("--out", required=True, help="output folder; an existing results.db there is resumed")
+    b.add_argument("--time-budget", type=float, default=1.0, help="seconds per plan")
+    b.add_argument("--planners", default=",".join(DEFAULT_PLANNERS), help="comma-separated global_planner names")
+    b.add_argument("--gbpm", default=None, help="GBPM checkpoint dir: also plan on the GBPM map")
+    b.add_argument("--source", choices=["world", "synthetic"], default="world",
+                   help="MuJoCo outdoor worlds, or smooth random cost maps (fast)")
+    b.add_argument("--seed", type=int, default=0, help="first world seed")
+    b.add_argument("--world-size", type=float, default=200.0, help="world side length in metres")
+    b.add_argument("--min-distance", type=float, default=40.0, help="minimum start-goal distance (m)")
+    b.add_argument("--cost-weight", type=float, default=1.0, help="w in cost = 1 + w*(-log p)")
+    b.add_argument("--p-lethal", type=float, default=0.05, help="probabilities below this are lethal")
+    b.set_defaults(func=run_planners)
