@@ -36,6 +36,13 @@ def tiny(**overrides: Any) -> LBPM:
     return LBPM(**{**TINY, **overrides})
 
 
+def waypoints(samples: int, gen: torch.Generator) -> torch.Tensor:
+    """Plausible labels: x, y accumulated from 0.25 m steps, unit (cos, sin) headings."""
+    heading = torch.cumsum(torch.randn(samples, 4, generator=gen) * 0.3, dim=1)
+    xy = torch.cumsum(0.25 * torch.stack([heading.cos(), heading.sin()], dim=-1), dim=1)
+    return torch.cat([xy, heading.cos()[..., None], heading.sin()[..., None]], dim=-1)
+
+
 def make_batch(seed: int = 0, samples: int = 3, depth: bool = False) -> dict[str, torch.Tensor]:
     """Shared-frame layout: a 3-frame context window sliding over one trajectory, goals at the end."""
     gen = torch.Generator().manual_seed(seed)
@@ -46,7 +53,7 @@ def make_batch(seed: int = 0, samples: int = 3, depth: bool = False) -> dict[str
         "current_idx": torch.arange(3, 3 + samples),
         "goal_idx": torch.tensor([n - 1 - (i % 2) for i in range(samples)]),
         "distance": torch.tensor([2.0, 12.0, 20.0, 6.0][:samples]),
-        "waypoints": torch.randn(samples, 4, 4, generator=gen),
+        "waypoints": waypoints(samples, gen),
         "gnss_offset": torch.randn(samples, 2, generator=gen) * 5,
         "action_mask": torch.tensor([1.0, 1.0, 0.0, 1.0][:samples]),
         "negative": torch.tensor([False, False, True, False][:samples]),
