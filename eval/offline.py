@@ -1,0 +1,256 @@
+"""Table I: `hybridnav eval offline --data DIR --models NAME=CKPT ... --out DIR`.
+
+Metrics, on the test split of the data dir (the split the models were trained against):
+
+- far/close accuracy, pairwise as in drive-any-robot: every anchor (a test observation with its
+  5 context frames) gets a close goal, d ~ U{0..10} steps ahead on the same trajectory, and a far
+  goal, d ~ U{11..20} ahead or (with probability 0.05, ViNT's rate) a negative drawn from another
+  test trajectory. A pair is correct when d_pred(far) > d_pred(close); ties are wrong. Anchors
+  are the test frames for which both goals exist. Both goal sets are SampleIndexes over the test
+  trajectories with fixed seeds, so every model is scored on the same pairs.
+- distance accuracy ≤ k (k = 3, 2, 1): the share of POSITIVE test samples (goal on the same
+  trajectory, label d ∈ 0..20) with |d_pred − d_label| ≤ k, d_pred unrounded. Negatives are left
+  out because their label (20) is a convention, not a temporal distance. These are the samples of
+  the trainer's test split (hybridnav.train.local_data).
+- 95% intervals: percentile bootstrap over test RECORDINGS (clusters), not samples, because
+  samples along one trajectory are strongly correlated; with one test recording the interval
+  collapses to the estimate.
+
+Output: table1.md and table1.csv in the paper's layout (rows ViKiNG, GNM, LBPM, then any other
+model; columns far/close, ≤3, ≤2, ≤1), each figure with its interval and the paper's own figure
+beside it, plus table1.json with the raw counts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from eval.stats import bootstrap_ci
+from hybridnav.data.samples import SampleIndex
+from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import Trajectory
+from hybridnav.progress import progress
+from hybridnav.train.checkpoint import load_model, read_config, resolve, trainer_info
+from hybridnav.train.local_data import (
+    CONTEXT_SIZE, HORIZON, LocalTrainingData, fit_context, read_trajectories, recording, split_trajectories,
+)
+from hybridnav.train.trainer import batches_of, resolve_device, to_device
+
+CLOSE_MAX = 10  # close: d in [0, 10]; far: d in (10, 20] or a negative
+FAR_MAX = 20
+FAR_NEGATIVE_PROB = 0.05
+THRESHOLDS = (3, 2, 1)
+COLUMNS = ("far_close", "le3", "le2", "le1")
+HEADERS = {"far_close": "far/close (%)", "le3": "≤3 (%)", "le2": "≤2 (%)", "le1": "≤1 (%)"}
+# Dual-BEV Nav Table I (percent), keyed by registry name.
+PAPER = {
+    "viking": {"far_close": 92.30, "le3": 62.92, "le2": 49.25, "le1": 30.82},
+    "gnm": {"far_close": 95.00, "le3": 71.43, "le2": 58.22, "le1": 38.87},
+    "lbpm": {"far_close": 97.77, "le3": 81.62, "le2": 68.85, "le1": 45.77},
+}
+PAPER_ORDER = ("viking", "gnm", "lbpm")
+
+
+def far_close_correct(pred_far: np.ndarray, pred_close: np.ndarray) -> np.ndarray:
+    """Per pair: 1 when the far goal is predicted farther than the close one (ties count as wrong)."""
+    return (np.asarray(pred_far) > np.asarray(pred_close)).astype(np.float64)
+
+
+def within(pred: np.ndarray, label: np.ndarray, k: float) -> np.ndarray:
+    """Per sample: 1 when |d_pred − d_label| ≤ k."""
+    return (np.abs(np.asarray(pred, dtype=np.float64) - np.asarray(label, dtype=np.float64)) <= k).astype(np.float64)
+
+
+def cluster_share(hits: np.ndarray, groups: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
+    """(share, low, high) in percent, the interval from a bootstrap over groups (recordings)."""
+    hits, groups = np.asarray(hits, dtype=np.float64), np.asarray(groups)
+    if hits.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    _, inverse = np.unique(groups, return_inverse=True)
+    rows = np.stack([np.bincount(inverse, weights=hits), np.bincount(inverse).astype(np.float64)], axis=1)
+    est, lo, hi = bootstrap_ci(rows, stat=lambda r: r[:, 0].sum() / r[:, 1].sum(), seed=seed)
+    return 100.0 * est, 100.0 * lo, 100.0 * hi
+
+
+@dataclass
+class FarClosePairs:
+    """Aligned close/far samples: row i of `close` and row i of `far` share one anchor observation."""
+
+    close: SampleIndex
+    far: SampleIndex
+    close_rows: np.ndarray
+    far_rows: np.ndarray
+
+    @classmethod
+    def build(cls, test: Sequence[Trajectory], seed: int = 0) -> FarClosePairs:
+        common = dict(context_size=CONTEXT_SIZE, horizon=HORIZON)
+        close = SampleIndex(test, max_distance=CLOSE_MAX, negative_prob=0.0, seed=seed, **common)
+        far = SampleIndex(test, min_distance=CLOSE_MAX + 1, max_distance=FAR_MAX, negative_prob=FAR_NEGATIVE_PROB,
+                          seed=seed + 1, **common)
+        key = lambda ix: ix.traj_index * (1 << 32) + ix.time  # noqa: E731 - (trajectory, time) of each anchor
+        shared, close_rows, far_rows = np.intersect1d(key(close), key(far), return_indices=True)
+        if shared.size == 0:
+            raise HybridnavError("far/close pairs: no test trajectory is long enough for a goal 11+ steps ahead "
+                                 f"(needs more than {CONTEXT_SIZE + CLOSE_MAX + 1} frames); add longer test data")
+        return cls(close, far, close_rows, far_rows)
+
+    def groups(self, trajectories: Sequence[Trajectory]) -> np.ndarray:
+        return np.array([recording(trajectories[i].name) for i in self.close.traj_index[self.close_rows]])
+
+
+def predict(model: nn.Module, index: SampleIndex, rows: np.ndarray, device: torch.device,
+            batch_size: int = 64, desc: str = "predict") -> np.ndarray:
+    """model.predict_distance over index samples `rows`, in order, as float64."""
+    context = int(getattr(model, "context_size", CONTEXT_SIZE))
+    out = []
+    with torch.no_grad():
+        for chunk in progress(list(batches_of(rows.tolist(), batch_size)), desc=desc, unit="batch"):
+            batch = to_device(fit_context(index.batch(np.asarray(chunk)), context), device)
+            out.append(model.predict_distance(batch).float().cpu().numpy().reshape(-1))
+    return np.concatenate(out).astype(np.float64) if out else np.zeros(0)
+
+
+def score_model(model: nn.Module, test_index: SampleIndex, pairs: FarClosePairs, test: Sequence[Trajectory],
+                device: torch.device, name: str, seed: int = 0) -> dict[str, Any]:
+    """Every Table I figure (percent, with intervals) and the counts behind it, for one model."""
+    model.eval()
+    positives = np.flatnonzero(~test_index.negative)
+    pred = predict(model, test_index, positives, device, desc=f"{name} distance")
+    label = test_index.distance[positives]
+    groups = np.array([recording(test[i].name) for i in test_index.traj_index[positives]])
+    pred_close = predict(model, pairs.close, pairs.close_rows, device, desc=f"{name} close goals")
+    pred_far = predict(model, pairs.far, pairs.far_rows, device, desc=f"{name} far goals")
+    result: dict[str, Any] = {
+        "far_close": cluster_share(far_close_correct(pred_far, pred_close), pairs.groups(test), seed),
+        "n_pairs": int(len(pairs.close_rows)), "n_far_negatives": int(pairs.far.negative[pairs.far_rows].sum()),
+        "n_samples": int(len(positives)), "mean_abs_error": float(np.mean(np.abs(pred - label))),
+    }
+    for k in THRESHOLDS:
+        result[f"le{k}"] = cluster_share(within(pred, label, k), groups, seed)
+    return result
+
+
+def distance_metrics(model: nn.Module, data: LocalTrainingData, device: torch.device) -> dict[str, float]:
+    """Per-epoch check for the trainer: distance accuracy ≤ 1, 2, 3 on its (sub-sampled) test samples."""
+    ids = data.test_ids[~data.test.negative[data.test_ids]]
+    pred = predict(model, data.test, ids, device, desc="test distance")
+    label = data.test.distance[ids]
+    out = {f"test_le{k}": float(within(pred, label, k).mean()) for k in THRESHOLDS}
+    out["test_mae"] = float(np.mean(np.abs(pred - label)))
+    return out
+
+
+def parse_models(specs: Sequence[str]) -> dict[str, Path]:
+    """NAME=CKPT_DIR pairs → ordered dict; a bare CKPT_DIR is labelled by its registry name."""
+    models: dict[str, Path] = {}
+    for spec in specs:
+        label, sep, path = spec.partition("=")
+        if not sep:
+            label, path = read_config(spec)["name"], spec
+        if not label or not path:
+            raise HybridnavError(f"--models '{spec}': expected NAME=CHECKPOINT_DIR, e.g. gnm=runs/gnm")
+        if label in models:
+            raise HybridnavError(f"--models: label '{label}' given twice; give each checkpoint its own label")
+        models[label] = Path(path)
+    if not models:
+        raise HybridnavError("--models: give at least one NAME=CHECKPOINT_DIR")
+    return models
+
+
+def _order(rows: dict[str, dict[str, Any]]) -> list[str]:
+    rank = {name: i for i, name in enumerate(PAPER_ORDER)}
+    return sorted(rows, key=lambda label: (rank.get(rows[label]["registry_name"], len(rank)), list(rows).index(label)))
+
+
+def _cell(fig: tuple[float, float, float]) -> str:
+    est, lo, hi = fig
+    return "n/a" if np.isnan(est) else f"{est:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def write_tables(rows: dict[str, dict[str, Any]], out: Path, notes: list[str]) -> None:
+    """table1.md (paper layout with a side column of the paper's figures), table1.csv, table1.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    order = _order(rows)
+    lines = ["# Table I: temporal distance prediction (test split)", "",
+             "| model | " + " | ".join(HEADERS[c] for c in COLUMNS) + " | paper (far/close, ≤3, ≤2, ≤1) |",
+             "| --- | " + " | ".join("---" for _ in COLUMNS) + " | --- |"]
+    for label in order:
+        row = rows[label]
+        paper = PAPER.get(row["registry_name"])
+        side = " / ".join(f"{paper[c]:.2f}" for c in COLUMNS) if paper else "—"
+        lines.append(f"| {label} | " + " | ".join(_cell(row[c]) for c in COLUMNS) + f" | {side} |")
+    lines += ["", "Figures are percent with 95% bootstrap intervals over test recordings.", ""]
+    lines += [f"- {note}" for note in notes]
+    lines += [f"- {label}: {rows[label]['checkpoint']} ({rows[label]['registry_name']}, "
+              f"{rows[label]['epochs']} epochs, config {json.dumps(rows[label]['config'], sort_keys=True)}); "
+              f"{rows[label]['n_pairs']} far/close pairs ({rows[label]['n_far_negatives']} negatives), "
+              f"{rows[label]['n_samples']} distance samples, MAE {rows[label]['mean_abs_error']:.2f} steps"
+              for label in order]
+    (out / "table1.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with (out / "table1.csv").open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["model", "registry_name"] + [f"{c}{s}" for c in COLUMNS for s in ("", "_low", "_high")]
+                        + [f"paper_{c}" for c in COLUMNS] + ["n_pairs", "n_samples"])
+        for label in order:
+            row, paper = rows[label], PAPER.get(rows[label]["registry_name"], {})
+            writer.writerow([label, row["registry_name"]] + [f"{v:.4f}" for c in COLUMNS for v in row[c]]
+                            + [paper.get(c, "") for c in COLUMNS] + [row["n_pairs"], row["n_samples"]])
+    (out / "table1.json").write_text(json.dumps({"rows": {k: rows[k] for k in order}, "notes": notes},
+                                                indent=2, default=str), encoding="utf-8")
+
+
+def run_offline(data_dir: str | Path, models: dict[str, Path], out_dir: str | Path, dataset: str | None = None,
+                device: str = "auto", seed: int = 0) -> dict[str, dict[str, Any]]:
+    """Score every checkpoint on the data dir's test split and write Table I; returns the rows."""
+    dev = resolve_device(device)
+    for path in models.values():
+        resolve(path)  # fail on a bad checkpoint before reading the dataset
+    trajectories = read_trajectories(data_dir, dataset)
+    train, test = split_trajectories(data_dir, trajectories, seed=seed)
+    test_index = LocalTrainingData.from_trajectories(train, test, seed=seed).test
+    pairs = FarClosePairs.build(test, seed=seed + 7)
+    rows: dict[str, dict[str, Any]] = {}
+    for label, path in models.items():
+        meta = read_config(path)
+        if meta["kind"] != "local_model":
+            raise HybridnavError(f"{resolve(path) / 'config.json'}: kind is '{meta['kind']}', Table I scores "
+                                 "local models (lbpm, gnm, viking) only")
+        rows[label] = {**score_model(load_model(path, dev), test_index, pairs, test, dev, label, seed),
+                       "registry_name": meta["name"], "config": meta["config"], "checkpoint": str(path),
+                       "epochs": trainer_info(path).get("epoch", "?")}
+    notes = [f"data: {data_dir} ({len(test)} test trajectories from {len({recording(t.name) for t in test})} "
+             f"recordings; split {Path(data_dir) / 'split.json'})"]
+    write_tables(rows, Path(out_dir), notes)
+    return rows
+
+
+def register(verbs: argparse._SubParsersAction) -> None:
+    p = verbs.add_parser("offline", help="Table I: far/close and distance accuracy of local models on the test split")
+    p.add_argument("--data", required=True, help="dataset directory (generated, RECON .hdf5 or visualnav)")
+    p.add_argument("--models", required=True, nargs="+", metavar="NAME=CKPT_DIR",
+                   help="checkpoints to score, e.g. gnm=runs/gnm viking=runs/viking lbpm=runs/lbpm")
+    p.add_argument("--out", required=True, help="directory for table1.md, table1.csv and table1.json")
+    p.add_argument("--dataset", choices=["recon-hdf5", "generated", "visualnav"], default=None,
+                   help="dataset format (default: detected)")
+    p.add_argument("--device", default="auto", help="auto (CUDA when available), cpu or cuda")
+    p.add_argument("--seed", type=int, default=0, help="split and sample seed; must match training (default 0)")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    models = parse_models(args.models)
+    run_offline(args.data, models, args.out, args.dataset, args.device, args.seed)
+    out = Path(args.out)
+    print((out / "table1.md").read_text(encoding="utf-8"))
+    print(f"wrote {out / 'table1.md'}, {out / 'table1.csv'} and {out / 'table1.json'}")
+    return 0

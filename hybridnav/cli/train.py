@@ -1,0 +1,97 @@
+"""`hybridnav train MODEL --data DIR --out DIR`: the same trainer for lbpm, gnm, viking and gbpm.
+
+Rerunning the same command resumes from the last complete epoch in --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+from typing import Any
+
+from hybridnav.errors import HybridnavError
+from hybridnav.seeding import seed_everything
+from hybridnav.train.profiles import Profile, get_profile
+
+GLOBAL_NETWORKS = ("gbpm",)  # trained here, served by a global model wrapper (see checkpoint.NETWORKS)
+
+
+def trainable() -> list[str]:
+    """Every registered local model (plugins included) plus the global networks."""
+    from hybridnav.registry import names
+
+    return [*names("local_model"), *GLOBAL_NETWORKS]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train a model (lbpm, gnm, viking, gbpm); rerun to resume")
+    p.add_argument("model", help="lbpm, gnm, viking (or any registered local model), gbpm")
+    p.add_argument("--data", required=True, help="dataset directory (generated, RECON .hdf5 or visualnav)")
+    p.add_argument("--out", required=True, help="checkpoint directory (resumed if it holds a checkpoint)")
+    p.add_argument("--quick", action="store_true", help="CI-sized profile: tiny widths, few samples, 2 epochs")
+    p.add_argument("--epochs", type=int, help="default: the profile's (paper: 30)")
+    p.add_argument("--lr", type=float, help="Adam learning rate (paper: 5e-4)")
+    p.add_argument("--batch-size", type=int, help="default: the profile's (paper: 32)")
+    p.add_argument("--seed", type=int, default=0, help="seed for init, split, samples and order (default 0)")
+    p.add_argument("--device", default="auto", help="auto (CUDA when available), cpu or cuda")
+    p.add_argument("--dataset", choices=["recon-hdf5", "generated", "visualnav"], default=None,
+                   help="dataset format of --data (default: detected); local models only")
+    p.add_argument("--bf16", action="store_true", help="bf16 autocast (about 2x faster on this CPU; lower precision)")
+    p.add_argument("--channels-last", action="store_true", help="channels_last memory format (pairs with --bf16)")
+    p.add_argument("--restart", action="store_true", help="ignore a checkpoint in --out and train from scratch")
+    p.set_defaults(func=_main)
+
+
+def _settings(args: argparse.Namespace, profile: Profile) -> dict[str, Any]:
+    return {"epochs": args.epochs or profile.epochs, "lr": args.lr or profile.lr,
+            "batch_size": args.batch_size or profile.batch_size, "seed": args.seed, "device": args.device,
+            "resume": not args.restart, "bf16": args.bf16, "channels_last": args.channels_last}
+
+
+def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
+    """The local model and its TrainingData; a model that lifts images (takes `camera`) gets the data's camera."""
+    from hybridnav.registry import create, get
+    from hybridnav.train.local_data import LocalTrainingData, common_camera, read_trajectories, split_trajectories
+
+    trajectories = read_trajectories(args.data, args.dataset)
+    train, test = split_trajectories(args.data, trajectories, seed=args.seed)
+    kwargs = profile.model_kwargs(args.model)
+    if "camera" in inspect.signature(get("local_model", args.model)).parameters:
+        kwargs["camera"] = common_camera(trajectories, args.data).to_dict()
+    model = create("local_model", args.model, **kwargs)
+    data = LocalTrainingData.from_trajectories(train, test, seed=args.seed, model_context=int(model.context_size),
+                                               max_train_samples=profile.max_train_samples,
+                                               max_test_samples=profile.max_test_samples)
+    return model, data
+
+
+def _main(args: argparse.Namespace) -> int:
+    if args.model not in trainable():
+        raise HybridnavError(f"unknown model '{args.model}' for `hybridnav train`; models: {', '.join(trainable())}")
+    from hybridnav.train.trainer import fit
+
+    profile = get_profile("quick" if args.quick else "paper")
+    settings = _settings(args, profile)
+    seed_everything(args.seed)
+    if args.model == "gbpm":
+        if args.dataset:
+            raise HybridnavError("--dataset applies to local models; gbpm reads the generated worlds in --data")
+        from hybridnav.data.gbpm_tiles import GBPMTiles
+        from hybridnav.models.gbpm import GBPM, evaluate
+
+        model = GBPM(**profile.model_kwargs("gbpm"))
+        data: Any = GBPMTiles(args.data, **profile.data_kwargs("gbpm"))
+        kind = "network"
+    else:
+        model, data = _local(args, profile)
+        from eval.offline import distance_metrics
+
+        kind, evaluate = "local_model", distance_metrics
+    print(f"training {args.model} ({profile.name} profile) on {args.data}; checkpoints in {args.out} "
+          f"(rerun the same command to resume)")
+    history = fit(model, data, args.out, model_name=args.model, kind=kind, evaluate=evaluate, **settings)
+    if history:
+        last = history[-1]
+        print(f"done: epoch {last['epoch']}, test loss {last.get('test_loss', float('nan')):.4g}; "
+              f"checkpoint {args.out}")
+    return 0

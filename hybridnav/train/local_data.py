@@ -1,0 +1,130 @@
+"""TrainingData for the local models (LBPM, GNM, ViKiNG): one data dir → the same samples for all.
+
+Every local model is trained and scored on the same SampleIndex: context 5 (the paper's P), goals
+0..20 steps ahead, horizon 5. A model that looks at fewer context frames (ViKiNG: none) gets the
+most recent ones of the same samples, so the three models see identical (current, goal, label)
+sets and their Table I rows are comparable.
+
+The split is by recording (data_dir/split.json, see hybridnav.data.split): pieces that a reader
+cut out of one file at bad rows share a recording and always land on the same side.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hybridnav.data.formats import open_dataset
+from hybridnav.data.samples import SampleIndex
+from hybridnav.data.split import load_or_create_split
+from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import Trajectory
+from hybridnav.registry import create
+from hybridnav.types import CameraModel
+from hybridnav.train.trainer import batches_of
+
+CONTEXT_SIZE = 5  # the paper's P: every sample has 5 context frames, whatever the model uses
+MAX_DISTANCE = 20  # far/close goes to 20 steps (Table I)
+HORIZON = 5
+DATASETS = ("recon-hdf5", "generated", "visualnav")
+
+
+def read_trajectories(data_dir: str | Path, dataset: str | None = None, image_width: int = 128,
+                      image_height: int = 96) -> list[Trajectory]:
+    """All trajectories of a dataset, decoded at the model input size (RECON's 640×480 is resized)."""
+    if dataset is None:
+        reader = open_dataset(data_dir, image_width, image_height)
+    elif dataset in DATASETS:
+        reader = create("dataset", dataset, path=str(data_dir), image_width=image_width, image_height=image_height)
+    else:
+        raise HybridnavError(f"--dataset '{dataset}' is not a dataset format; use one of {', '.join(DATASETS)}")
+    return list(reader.trajectories())
+
+
+def common_camera(trajectories: list[Trajectory], where: str | Path) -> CameraModel:
+    """The one camera every trajectory was recorded with; a BEV lift needs it (and needs it to agree)."""
+    cameras = {json.dumps(t.camera.to_dict(), sort_keys=True) for t in trajectories}
+    if len(cameras) != 1:
+        raise HybridnavError(f"{where}: trajectories use {len(cameras)} different camera models; train a lifting "
+                             f"model on data from one camera (split the dataset directory by camera)")
+    return trajectories[0].camera
+
+
+def recording(name: str) -> str:
+    """The file a trajectory came from: readers name cut pieces `<recording>#<k>`."""
+    return name.split("#", 1)[0]
+
+
+def split_trajectories(data_dir: str | Path, trajectories: list[Trajectory], test_fraction: float = 0.2,
+                       seed: int = 0) -> tuple[list[Trajectory], list[Trajectory]]:
+    """(train, test) by recording, using (or creating) data_dir/split.json."""
+    names = sorted({recording(t.name) for t in trajectories})
+    split = load_or_create_split(data_dir, names, test_fraction, seed)
+    test_names = set(split.test)
+    train = [t for t in trajectories if recording(t.name) in set(split.train)]
+    test = [t for t in trajectories if recording(t.name) in test_names]
+    if not train or not test:
+        raise HybridnavError(f"{Path(data_dir) / 'split.json'}: the split leaves {len(train)} train and {len(test)} "
+                             f"test trajectories; a dataset needs at least two recordings")
+    return train, test
+
+
+def subsample(n: int, limit: int | None) -> np.ndarray:
+    """At most `limit` indices spread evenly over 0..n-1, so a small profile still covers every trajectory."""
+    if limit is None or limit >= n:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, max(limit, 1)).round().astype(np.int64))
+
+
+def fit_context(batch: dict[str, Any], context_size: int) -> dict[str, Any]:
+    """Keep the most recent `context_size` context frames (ViKiNG: none) of a 5-frame batch."""
+    ctx = batch["context_idx"]
+    if context_size == ctx.shape[1]:
+        return batch
+    if context_size > ctx.shape[1]:
+        raise HybridnavError(f"model wants {context_size} context frames, the samples have {ctx.shape[1]}; "
+                             f"the shared sample index uses {CONTEXT_SIZE}")
+    return {**batch, "context_idx": ctx[:, ctx.shape[1] - context_size:]}
+
+
+class LocalTrainingData:
+    """Train and test SampleIndexes; shuffled per (epoch, seed), the test split in a fixed order."""
+
+    def __init__(self, train: SampleIndex, test: SampleIndex, model_context: int = CONTEXT_SIZE,
+                 max_train_samples: int | None = None, max_test_samples: int | None = None) -> None:
+        self.train, self.test = train, test
+        self.model_context = model_context
+        self.train_ids = subsample(len(train), max_train_samples)
+        self.test_ids = subsample(len(test), max_test_samples)
+        if len(self.train_ids) < 2 or len(self.test_ids) < 1:
+            raise HybridnavError(f"the split gives {len(self.train_ids)} train and {len(self.test_ids)} test samples; "
+                                 f"trajectories need more than {CONTEXT_SIZE + HORIZON} frames, add data")
+
+    @classmethod
+    def from_trajectories(cls, train: list[Trajectory], test: list[Trajectory], seed: int = 0,
+                          **kwargs: Any) -> LocalTrainingData:
+        index = dict(context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=HORIZON)
+        return cls(SampleIndex(train, seed=seed, **index), SampleIndex(test, seed=seed + 1, **index), **kwargs)
+
+    def _batch(self, index: SampleIndex, ids: np.ndarray) -> dict[str, torch.Tensor]:
+        return fit_context(index.batch(ids), self.model_context)
+
+    def num_train_batches(self, batch_size: int) -> int:
+        # a trailing batch of one is dropped: BatchNorm cannot train on a single sample
+        full, rest = divmod(len(self.train_ids), batch_size)
+        return full + (rest >= 2)
+
+    def train_batches(self, epoch: int, batch_size: int, seed: int) -> Iterator[dict[str, torch.Tensor]]:
+        order = np.random.default_rng([seed, epoch]).permutation(self.train_ids)
+        for chunk in batches_of(order.tolist(), batch_size):
+            if len(chunk) >= 2:
+                yield self._batch(self.train, np.asarray(chunk))
+
+    def test_batches(self, batch_size: int) -> Iterator[dict[str, torch.Tensor]]:
+        for chunk in batches_of(self.test_ids.tolist(), batch_size):
+            yield self._batch(self.test, np.asarray(chunk))

@@ -1,0 +1,56 @@
+"""Training profiles in one place: the paper's settings, and a CI-sized one.
+
+A profile fixes the optimiser settings, how many samples are used, and the model constructor
+kwargs per model name. Command-line flags override the optimiser settings; the model kwargs are
+saved in each checkpoint's config.json, so a table always says which profile produced it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hybridnav.errors import HybridnavError
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    epochs: int
+    batch_size: int
+    lr: float
+    max_train_samples: int | None  # None: every sample of the split
+    max_test_samples: int | None
+    models: dict[str, dict[str, Any]] = field(default_factory=dict)  # constructor kwargs per model name
+    data: dict[str, dict[str, Any]] = field(default_factory=dict)  # TrainingData kwargs per model name
+
+    def model_kwargs(self, model: str) -> dict[str, Any]:
+        return dict(self.models.get(model, {}))
+
+    def data_kwargs(self, model: str) -> dict[str, Any]:
+        return dict(self.data.get(model, {}))
+
+
+PROFILES: dict[str, Profile] = {
+    # Dual-BEV Nav, Sec. IV: Adam, lr 5e-4, batch 32, 30 epochs; published model sizes.
+    "paper": Profile("paper", epochs=30, batch_size=32, lr=5e-4, max_train_samples=None, max_test_samples=None),
+    # Minutes on a 2-core CPU: narrow encoders, a few dozen samples, 2 epochs. Not for reported tables.
+    "quick": Profile(
+        "quick", epochs=2, batch_size=8, lr=5e-4, max_train_samples=64, max_test_samples=32,
+        models={
+            "gnm": {"width_mult": 0.25, "last_channel": 128, "obs_encoding_size": 64, "goal_encoding_size": 64},
+            "viking": {"width_mult": 0.25, "last_channel": 128, "encoding_size": 64, "latent_dim": 16,
+                       "hidden_size": 64},
+            "lbpm": {"width_mult": 0.25, "depth_mult": 0.25, "bev_channels": 8, "lift_channels": 16,
+                     "fuse_channels": 16, "embed_dim": 32, "latent_dim": 8},
+            "gbpm": {"base_width": 8, "depth": 3},
+        },
+        data={"gbpm": {"tile": 64, "tiles_per_epoch": 32}},
+    ),
+}
+
+
+def get_profile(name: str) -> Profile:
+    if name not in PROFILES:
+        raise HybridnavError(f"unknown training profile '{name}'; profiles: {', '.join(PROFILES)}")
+    return PROFILES[name]

@@ -1,0 +1,160 @@
+"""Table I: metric functions on hand-made predictions, pair construction, and the CLI end to end."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from eval.offline import FarClosePairs, cluster_share, far_close_correct, parse_models, run_offline, within
+from hybridnav import registry
+from hybridnav.cli.main import main
+from hybridnav.data.recon import record_to_trajectories, write_recon
+from hybridnav.data.synthetic import drive, synthetic_record
+from hybridnav.train.checkpoint import save_checkpoint
+from hybridnav.train.local_data import CONTEXT_SIZE, LocalTrainingData, read_trajectories, split_trajectories
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Two torch threads on a shared 2-core machine spin against each other (40x slower, measured)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@registry.register("local_model", "label-oracle-test")
+class LabelOracle(nn.Module):
+    """Predicts sign·label: +1 is a perfect model, −1 the worst one; both have exactly known scores."""
+
+    context_size = CONTEXT_SIZE
+
+    def __init__(self, sign: float = 1.0) -> None:
+        super().__init__()
+        self.sign = sign
+        self.dummy = nn.Parameter(torch.zeros(1))
+
+    def predict_distance(self, batch):
+        return self.sign * batch["distance"] + 0 * self.dummy
+
+    def config(self):
+        return {"sign": self.sign}
+
+
+def _records(n: int = 4, frames: int = 44, real_recon: bool = False):
+    for i in range(n):
+        pos, yaw = drive(frames, 1.0, 0.1 * (i - 1.5), start=(5.0 * i, 0.0, 0.3 * i))
+        if real_recon:  # what users have: 640×480 JPEGs, no camera, depth or georeference in the file
+            rec = synthetic_record(pos, yaw, width=640, height=480, with_depth=False, seed=i)
+            rec.camera = rec.georef = None
+        else:
+            rec = synthetic_record(pos, yaw, width=128, height=96, with_depth=False, seed=i)
+        yield f"jackal_2019-08-02-16-23-{i:02d}_0_r00", rec
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("recon")
+    for name, rec in _records():
+        write_recon(out / f"{name}.hdf5", rec)
+    return out
+
+
+def test_far_close_on_hand_made_predictions():
+    far = np.array([12.0, 5.0, 9.0, 20.0])
+    close = np.array([3.0, 6.0, 9.0, 0.0])
+    assert far_close_correct(far, close).tolist() == [1.0, 0.0, 0.0, 1.0]  # the tie counts as wrong
+
+
+def test_distance_accuracy_thresholds():
+    pred = np.array([0.0, 2.5, 7.0, 10.0])
+    label = np.array([1.0, 5.0, 4.0, 10.0])  # errors 1, 2.5, 3, 0
+    assert within(pred, label, 3).mean() == 1.0
+    assert within(pred, label, 2).mean() == 0.5
+    assert within(pred, label, 1).mean() == 0.5
+
+
+def test_cluster_bootstrap_resamples_recordings():
+    hits = np.array([1, 1, 1, 1, 0, 0, 1, 0], dtype=float)
+    groups = np.array(["a", "a", "a", "a", "b", "b", "c", "c"])
+    est, lo, hi = cluster_share(hits, groups)
+    assert est == pytest.approx(62.5) and lo <= est <= hi and hi - lo > 10
+    assert cluster_share(hits, np.zeros(8)) == (62.5, 62.5, 62.5)  # one recording: no spread to resample
+
+
+def test_pairs_share_anchors_and_respect_the_thresholds(data_dir):
+    _, test = split_trajectories(data_dir, read_trajectories(data_dir))
+    pairs = FarClosePairs.build(test, seed=3)
+    close, far = pairs.close, pairs.far
+    assert np.array_equal(close.traj_index[pairs.close_rows], far.traj_index[pairs.far_rows])
+    assert np.array_equal(close.time[pairs.close_rows], far.time[pairs.far_rows])
+    assert close.distance[pairs.close_rows].max() <= 10 and not close.negative.any()
+    far_d = far.distance[pairs.far_rows]
+    assert np.all((far_d > 10) | far.negative[pairs.far_rows]) and far_d.max() <= 20
+    again = FarClosePairs.build(test, seed=3)
+    assert np.array_equal(again.close.goal_time, close.goal_time)  # deterministic
+
+
+def _oracle_checkpoint(path: Path, sign: float) -> Path:
+    save_checkpoint(path, LabelOracle(sign), "label-oracle-test")
+    return path
+
+
+def test_known_models_give_known_figures(data_dir, tmp_path):
+    models = {"perfect": _oracle_checkpoint(tmp_path / "p", 1.0), "inverted": _oracle_checkpoint(tmp_path / "n", -1.0)}
+    rows = run_offline(data_dir, models, tmp_path / "table", device="cpu")
+    assert rows["perfect"]["far_close"] == (100.0, 100.0, 100.0)
+    assert all(rows["perfect"][c][0] == 100.0 for c in ("le3", "le2", "le1"))
+    assert rows["inverted"]["far_close"][0] == 0.0
+    train, test = split_trajectories(data_dir, read_trajectories(data_dir))
+    index = LocalTrainingData.from_trajectories(train, test).test
+    labels = index.distance[~index.negative]
+    assert rows["inverted"]["n_samples"] == len(labels)
+    for k in (3, 2, 1):  # |−d − d| = 2d ≤ k
+        assert rows["inverted"][f"le{k}"][0] == pytest.approx(100.0 * np.mean(2 * labels <= k))
+
+
+def test_train_then_table_i_from_the_command_line(data_dir, tmp_path, capsys):
+    runs = tmp_path / "runs"
+    assert main(["train", "gnm", "--quick", "--data", str(data_dir), "--out", str(runs / "gnm"), "--device", "cpu"]) == 0
+    first = json.loads((runs / "gnm" / "latest.json").read_text())
+    assert first["epoch"] == 2
+    assert main(["train", "gnm", "--quick", "--data", str(data_dir), "--out", str(runs / "gnm")]) == 0
+    assert "resuming gnm" in capsys.readouterr().out  # rerun resumes (here: nothing left to do)
+    oracle = _oracle_checkpoint(tmp_path / "oracle", 1.0)
+    out = tmp_path / "table"
+    assert main(["eval", "offline", "--data", str(data_dir), "--models", f"GNM={runs / 'gnm'}", f"ours={oracle}",
+                 "--out", str(out)]) == 0
+    md = (out / "table1.md").read_text()
+    assert "| GNM |" in md and "95.00 / 71.43 / 58.22 / 38.87" in md and "| ours |" in md
+    rows = list(csv.DictReader((out / "table1.csv").open()))
+    assert [r["model"] for r in rows] == ["GNM", "ours"]  # paper rows first
+    gnm = rows[0]
+    assert float(gnm["far_close_low"]) <= float(gnm["far_close"]) <= float(gnm["far_close_high"])
+    assert gnm["paper_le1"] == "38.87" and rows[1]["paper_le1"] == ""
+
+
+def test_real_recon_layout_is_resized_and_uses_the_published_camera(tmp_path):
+    for name, rec in _records(n=2, frames=20, real_recon=True):
+        write_recon(tmp_path / f"{name}.hdf5", rec)
+    trajectories = read_trajectories(tmp_path)
+    assert trajectories[0].images.shape[1:] == (96, 128, 3)
+    assert trajectories[0].camera.fx == pytest.approx(272.547 * 128 / 640)
+
+
+def test_bad_arguments_are_one_line_errors(data_dir, tmp_path, capsys):
+    assert main(["train", "nosuch", "--data", str(data_dir), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "gnm" in err and "viking" in err and "gbpm" in err
+    assert main(["eval", "offline", "--data", str(data_dir), "--models", f"x={tmp_path / 'none'}",
+                 "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "hybridnav train" in err
+    with pytest.raises(Exception, match="NAME=CHECKPOINT_DIR"):
+        parse_models(["=x"])
