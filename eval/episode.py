@@ -34,7 +34,6 @@ _CACHE_WORLDS, _CACHE_AGENTS = 3, 8
 
 _worlds: OrderedDict[str, tuple[World, FreeSpace, str]] = OrderedDict()
 _agents: OrderedDict[str, Agent] = OrderedDict()
-_overheads_sent: set[str] = set()
 _prepared = False
 
 
@@ -197,9 +196,8 @@ def run_task(task: EpisodeTask) -> dict[str, Any]:
         metrics.update({"kind": task.scenario.kind, "difficulty": task.scenario.difficulty, "terrain": terrain})
         result.update(status="ok", metrics=metrics, trajectory=downsample(traj),
                       goals=np.round(plan.goals, 3).tolist(), start=np.round(plan.start, 3).tolist())
-        if result["world_key"] not in _overheads_sent:
+        if task.send_overhead:
             result["overhead"] = _overhead_thumbnail(world)
-            _overheads_sent.add(result["world_key"])
     except Exception as exc:  # a crashing component must not stop the sweep: report it instead
         tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
         result.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback="".join(tb[-6:]))

@@ -128,6 +128,7 @@ class EpisodeTask:
     reference_planner: ComponentSpec | None
     plugins: tuple[str, ...] = ()
     record_path: str | None = None
+    send_overhead: bool = False  # the store lacks this world's overhead map: send a thumbnail back
 
     @property
     def key(self) -> tuple[str, str, int]:

@@ -144,6 +144,9 @@ class ResultStore:
                                      "delete that row or rerun the sweep in a new directory") from exc
         return out
 
+    def world_keys(self) -> set[str]:
+        return {w for (w,) in self.db.execute("SELECT world FROM worlds")}
+
     def overheads(self) -> dict[str, tuple[bytes, float, float, float]]:
         return {w: (bytes(png), x, y, res) for w, png, x, y, res in self.db.execute("SELECT * FROM worlds")}
 

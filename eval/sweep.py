@@ -7,14 +7,28 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from eval.episode import world_key
 from eval.executors import EXECUTORS, make_executor
 from eval.experiment import EpisodeTask, Experiment, load_experiment
 from eval.store import ResultStore
 from hybridnav.errors import HybridnavError
 from hybridnav.progress import bar
+
+
+def with_overhead_requests(tasks: list[EpisodeTask], stored: set[str]) -> list[EpisodeTask]:
+    """Ask the first task of each world the store lacks to send its overhead map (for trajectory plots)."""
+    out, asked = [], set(stored)
+    for task in tasks:
+        key = world_key(task)
+        if key not in asked:
+            task = replace(task, send_overhead=True)
+            asked.add(key)
+        out.append(task)
+    return out
 
 
 def run_sweep(experiment: Experiment | str | Path, out_dir: str | Path, executor: str = "local", workers: int = 1,
@@ -37,7 +51,7 @@ def run_sweep(experiment: Experiment | str | Path, out_dir: str | Path, executor
                                       "agents": [a.name for a in experiment.agents],
                                       "scenarios": [s.name for s in experiment.scenarios],
                                       "seeds": list(experiment.seeds)})
-        pending = [t for t in tasks if t.key not in done]
+        pending = with_overhead_requests([t for t in tasks if t.key not in done], store.world_keys())
         counts = {"ok": 0, "failed": 0}
         failures: list[str] = []
         progress = bar(f"eval {experiment.name}", total=len(tasks), unit="episode", initial=len(done))

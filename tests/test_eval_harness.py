@@ -130,6 +130,8 @@ def test_same_seed_same_metrics_and_seeds_differ(tmp_path: Path) -> None:
     one = {r[:3]: r[4] for r in store_rows(tmp_path / "one")}
     two = {r[:3]: r[4] for r in store_rows(tmp_path / "two")}
     assert one == two and len(one) == 2
+    for out in ("one", "two"):  # each store gets the overhead map its trajectory plots need
+        assert len(ResultStore(tmp_path / out).world_keys()) == 1
     assert one[("a", "easy", 0)] != one[("a", "easy", 1)]
 
 
