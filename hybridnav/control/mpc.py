@@ -5,16 +5,28 @@ be expected to reach (from the last command, accelerating at `accel_max` up to `
 from the path tangent, unwrapped next to the robot's yaw; then solve the OCP in
 hybridnav/control/mpc_solvers.py warm-started from the previous solution shifted by one step.
 
-Why the default backend is "rti-daqp": one Gauss-Newton real-time iteration on the condensed
-problem (a dense 40-variable QP solved by DAQP) is the fastest robust option, and in closed loop it
-tracks as well as solving the NLP to convergence (benchmarks/bench_mpc.py prints both the solve
-times and the closed-loop tracking error of every backend). Medians per solve measured here
-(2 shared CPU cores, one process, `benchmarks/bench_mpc.py`; ratios to Opti+IPOPT):
+Why the default is solver="rti-daqp" with iterations=2: two warm-started Gauss-Newton steps on
+the condensed problem (a dense 40-variable QP with 40 rate rows, solved by DAQP) track exactly as
+well as solving the NLP to convergence, at a fraction of the time; one step (iterations=1, the
+classical RTI) is twice as fast again but follows corners ~25% less tightly. Measured with
+`benchmarks/bench_mpc.py` (2 rounds of a 400-tick closed-loop course per backend, interleaved,
+one process; 2 CPU cores shared with other jobs, load average ≈ 8, so p95s show preemption):
 
-    backend          median   p95     ratio      backend          median   p95     ratio
-    opti-ipopt       see the benchmark output in the issue note / README of benchmarks/
-Those numbers are produced by the benchmark rather than pasted here so they cannot go stale;
-the last run is summarised in benchmarks/bench_mpc.py's docstring.
+    backend (":k" = k iterations)  median ms   p95 ms   / opti-ipopt   mean cross-track m   fallbacks
+    opti-ipopt                     10.61      18.95      1.000           0.0377              0
+    ipopt                          9.46      18.20      0.891           0.0377              0
+    fatrop                         1.21      13.05      0.114           0.0377              0
+    sqp-qpoases                    12.59      26.21      1.186           0.0377              8
+    rti-osqp                       2.28      13.51      0.215           0.0377              0
+    rti-qpoases                    0.85       8.83      0.080           0.0377              0
+    rti-daqp:1                     0.37       4.57      0.035           0.0484              0
+    rti-daqp                       0.70       7.49      0.066           0.0377              0   ← default
+    rti-daqp-jit                   0.46       4.90      0.043           0.0377              0
+
+(The Opti figure is above REFERENCE.md's 4.4 ms because this course includes hard starts and the
+machine was loaded; the ratios are the comparable part.) "rti-daqp-jit" compiles the QP builder
+with gcc (≈ 6 s per tracker construction), so it is an option, not the default. "sqp-qrqp" is
+1.5 ms on an easy problem but takes seconds and fails on backwards and zigzag starts.
 
 Safety, in every mode: the command is clipped to [v_min, v_max] × [−ω_max, ω_max] and to the rate
 bounds around the last applied command (or, right after reset, around the measured velocity
@@ -59,7 +71,7 @@ class MPCTracker(Tracker):
         w_dv: float = 0.5,
         w_domega: float = 0.5,
         solver: str = "rti-daqp",
-        iterations: int = 1,
+        iterations: int = 2,
     ) -> None:
         weights = {"w_position": w_position, "w_heading": w_heading, "w_terminal": w_terminal,
                    "w_omega": w_omega, "w_dv": w_dv, "w_domega": w_domega}

@@ -11,21 +11,20 @@ Every backend solves the same problem (one formulation, built here once):
 The heading reference θ̂ arrives already unwrapped next to the robot's yaw (the tracker does it), so
 the quadratic heading term never sees a 2π jump. Parameters are p = [x0 (3), u_{−1} (2), ref (N×3)].
 
-Backends (names for `MPCTracker(solver=...)`), medians measured by `benchmarks/bench_mpc.py` on this
-2-core CPU, shared with other jobs (ratio to the IPOPT/Opti reference measured in the same process):
+Backends (names for `MPCTracker(solver=...)`; measured medians are in hybridnav/control/mpc.py):
 - "opti-ipopt": Opti + IPOPT, the reference (REFERENCE.md: 4.4 ms).
 - "ipopt": nlpsol + IPOPT on the expanded SX problem, warm-started primal.
 - "fatrop": the structure-exploiting interior point; variables declared stage by stage
   (x_0, u_0, x_1, …, x_N), gap constraints x_{k+1} − f(x_k, u_k) followed by the stage's path
   constraints; the rate constraints become stage-local by carrying u_{k−1} in the state.
-- "sqp-<qp>" (qrqp, qpoases): sqpmethod, exact Hessian, on the same multiple-shooting NLP.
+- "sqp-<qp>" (qrqp, qpoases): sqpmethod, exact Hessian, on the same multiple-shooting NLP
+  (qrqp stalls for seconds on hard starts; qpoases works but is slower than IPOPT).
 - "rti-<qp>" (qp in qpoases, daqp, osqp, hpipm… any casadi conic): real-time iteration. One
   Gauss-Newton step per tick on the single-shooting (condensed) problem: the residual vector r(U)
   and its Jacobian are one SX function of the warm start, so the QP is dense in the 2N controls
   with the 2N rate constraints as its only general constraints. `iterations` > 1 makes it a full
   Gauss-Newton SQP.
-See `benchmarks/bench_mpc.py` for the figures and hybridnav/control/mpc.py's docstring for the
-chosen default.
+A "-jit" suffix on an RTI name compiles the QP builder with gcc (casadi jit, shell compiler).
 """
 
 from __future__ import annotations
@@ -307,7 +306,7 @@ class RTISolver(MPCSolver):
         if qp == "qpoases":
             opts.update({"printLevel": "none", "sparse": False, "schur": False, "hessian_type": "posdef"})
         elif qp == "osqp":
-            opts.update({"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": True}, "warm_start_primal": True})
+            opts.update({"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": False}, "warm_start_primal": True})
         return opts
 
     def solve(self, x0: np.ndarray, u_prev: np.ndarray, ref: np.ndarray, guess: np.ndarray) -> np.ndarray | None:
@@ -321,7 +320,10 @@ class RTISolver(MPCSolver):
             sol = self.conic(h=H, g=g, a=self.A, lba=lba, uba=uba, lbx=self.lbx, ubx=self.ubx, x0=u)
             if not self.conic.stats()["success"]:
                 return None
-            u = np.asarray(sol["x"]).reshape(-1)
+            step = np.asarray(sol["x"]).reshape(-1) - u
+            u = u + step
+            if np.abs(step).max() < 1e-7:  # converged: further Gauss-Newton steps change nothing
+                break
         return self._finite(u.reshape(self.spec.horizon, 2))
 
 
@@ -366,6 +368,3 @@ def _quiet_stdout() -> Iterator[None]:
         sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
-
-
-SOLVER_NAMES = ("opti-ipopt", "ipopt", "fatrop", "sqp-qrqp", "sqp-qpoases", "rti-qpoases", "rti-daqp", "rti-osqp", "rti-qpoases-jit")
