@@ -219,7 +219,9 @@ class Agent:
                     self._plan(pose, goal, t)
             elif point_to_polyline(pose[:2], self.route.waypoints) > self.spec.replan_distance_m:
                 self._plan(pose, goal, t)
-        context, current = self._context(t), self.frames[-1][1]
+        # The current frame is this step's image (rendered for the decision), captured or not.
+        current = self.frames[-1][1] if abs(self.frames[-1][0] - t) < _EPS else image_tensor(obs.rgb)
+        context = self._context(t)
         start = time.perf_counter()
         with torch.inference_mode():
             goal_image = self.goal_images[self.target] if self.goal_images is not None else None
