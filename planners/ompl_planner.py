@@ -99,7 +99,8 @@ class _ExactMotionValidator(ob.MotionValidator):
 class OMPLPlanner(GlobalPlanner):
     """Shared problem setup; subclasses pick the OMPL algorithm and its own parameters."""
 
-    algorithm: ClassVar[str] = ""
+    algorithm: ClassVar[str] = ""  # class name in ompl.geometric
+    name: ClassVar[str] = ""  # registry name, for messages
 
     def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0) -> None:
         if length_weight < 0 or not math.isfinite(length_weight):
@@ -108,10 +109,6 @@ class OMPLPlanner(GlobalPlanner):
         self.simplify = bool(simplify)
         self.seed = int(seed)
         self.last_stats: dict[str, Any] = {}
-
-    @property
-    def name(self) -> str:
-        return f"ompl-{self.algorithm.lower()}"
 
     def _configure(self, planner: Any) -> None:
         """Apply subclass parameters to the allocated OMPL planner."""
@@ -235,7 +232,7 @@ def _path_xy(path: og.PathGeometric) -> np.ndarray:
 class RRTStar(OMPLPlanner):
     """Asymptotically optimal tree; `max_edge` 0 keeps OMPL's default range (0.2 × map diagonal)."""
 
-    algorithm = "RRTstar"
+    algorithm, name = "RRTstar", "ompl-rrtstar"
 
     def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0, max_edge: float = 0.0,
                  goal_bias: float = 0.05) -> None:
@@ -251,13 +248,13 @@ class RRTStar(OMPLPlanner):
 class InformedRRTStar(RRTStar):
     """RRT* that samples only where a better route can still be (heuristic: cheapest cost × distance)."""
 
-    algorithm = "InformedRRTstar"
+    algorithm, name = "InformedRRTstar", "ompl-informed-rrtstar"
 
 
 class BITStar(OMPLPlanner):
     """Batch Informed Trees: ordered search over batches of informed samples."""
 
-    algorithm = "BITstar"
+    algorithm, name = "BITstar", "ompl-bitstar"
 
     def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0,
                  samples_per_batch: int = 100) -> None:
@@ -274,16 +271,12 @@ class BITStar(OMPLPlanner):
 class FMTStar(OMPLPlanner):
     """Fast Marching Tree over a fixed sample set (not anytime: more samples, better and slower routes)."""
 
-    algorithm = "FMT"
+    algorithm, name = "FMT", "ompl-fmtstar"
 
     def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0, samples: int = 300,
                  heuristics: bool = False) -> None:
         super().__init__(length_weight, simplify, seed)
         self.samples, self.heuristics = int(samples), bool(heuristics)
-
-    @property
-    def name(self) -> str:
-        return "ompl-fmtstar"
 
     def _configure(self, planner: Any) -> None:
         planner.setNumSamples(self.samples)
@@ -293,7 +286,7 @@ class FMTStar(OMPLPlanner):
 class RRTConnect(OMPLPlanner):
     """Bidirectional RRT: fast first feasible route, no optimisation (the simplifier still lowers cost)."""
 
-    algorithm = "RRTConnect"
+    algorithm, name = "RRTConnect", "ompl-rrtconnect"
 
     def __init__(self, length_weight: float = 0.0, simplify: bool = True, seed: int = 0, max_edge: float = 0.0) -> None:
         super().__init__(length_weight, simplify, seed)
@@ -314,12 +307,12 @@ class PRMStar(OMPLPlanner):
     objective OMPL already evaluated) finds the route.
     """
 
-    algorithm = "PRMstar"
+    algorithm, name = "PRMstar", "ompl-prmstar"
 
     def _solve(self, ss: og.SimpleSetup, planner: Any, objective: _CostIntegral, field: CostField,
                start: np.ndarray, goal: np.ndarray, budget: float) -> tuple[np.ndarray | None, str]:
         t_end = time.perf_counter() + budget
-        planner.growRoadmap(max(0.7 * budget, 1e-3))  # leave time for the query
+        planner.growRoadmap(max(0.6 * budget, 1e-3))  # leave time for the query
         data = ob.PlannerData(ss.getSpaceInformation())
         planner.getPlannerData(data)
         n = int(data.numVertices())
@@ -363,7 +356,7 @@ def _astar_roadmap(xy: np.ndarray, adjacency: list[list[int]], s: int, g: int, o
             while parent[chain[-1]] >= 0:
                 chain.append(parent[chain[-1]])
             return chain[::-1]
-        if time.perf_counter() > t_end + 0.5:
+        if time.perf_counter() > t_end:
             return None
         done.add(u)
         ux, uy = xy[u]

@@ -99,3 +99,18 @@ def test_bench_cli_end_to_end_and_resume(tmp_path, capsys):
 def test_unknown_planner_is_a_clear_error(tmp_path, capsys):
     code = main(["bench", "planners", "--source", "synthetic", "--out", str(tmp_path), "--planners", "ompl-nope"])
     assert code == 2 and "ompl-nope" in capsys.readouterr().err
+
+
+def test_gbpm_map_branch(tmp_path, monkeypatch, capsys):
+    """With a GBPM, routes are also planned on its map and still scored on the true one."""
+    import planners.benchmark as bench
+    from hybridnav.models.gbpm import GBPM, GBPMGlobalModel
+
+    monkeypatch.setattr(bench, "_load_gbpm",
+                        lambda ckpt: GBPMGlobalModel.from_module(GBPM(base_width=4, depth=2), tile=64, overlap=16))
+    args = ["bench", "planners", "--source", "synthetic", "--worlds", "1", "--pairs", "1", "--world-size", "20",
+            "--min-distance", "5", "--planners", "grid-astar", "--gbpm", "tiny", "--out", str(tmp_path)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "| gbpm | grid-astar | 1 |" in out and "| ground-truth | grid-astar | 1 | 100% |" in out
+    assert (tmp_path / "routes_synthetic0_gbpm.png").exists()
