@@ -307,3 +307,13 @@ time_limit_s = 3
     assert oracle["shortest_path_source"] in ("grid planner", "straight line (free)")
     assert rows["lbpm"].metrics["decisions"] >= 10 and rows["lbpm"].metrics["random_init"]
     assert not math.isnan(rows["gnm"].metrics["inference_ms_median"])
+
+
+def test_failed_episodes_are_skipped_on_resume_unless_retried(tmp_path: Path) -> None:
+    path = write_config(tmp_path, agent("ok") + agent("raises", crash="raise"), seeds=1)
+    first = run_sweep(path, tmp_path / "o", workers=0)
+    again = run_sweep(path, tmp_path / "o", workers=0)
+    retried = run_sweep(path, tmp_path / "o", workers=0, retry_failed=True)
+    assert (first["ok"], first["failed"]) == (1, 1)
+    assert again["ran"] == 0 and again["skipped"] == 2
+    assert retried["ran"] == 1 and retried["failed"] == 1 and len(store_rows(tmp_path / "o")) == 2
