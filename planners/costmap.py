@@ -144,7 +144,7 @@ class CostField:
         self.y_min = self.y_max - self.h * self.res
         finite = data[~self.lethal]
         self.min_cost = float(finite.min()) if finite.size else math.inf
-        _segment_integral(data, 0.0, 0.0, 0.0, 0.0, self.res)  # load the compiled kernel before any timing
+        segment_integral(data, 0.0, 0.0, 0.0, 0.0, self.res)  # load the compiled kernel before any timing
 
     def inside(self, x: float, y: float) -> bool:
         return self.x_min <= x < self.x_max and self.y_min < y <= self.y_max
@@ -167,7 +167,7 @@ class CostField:
 
     def segment_cost(self, x0: float, y0: float, x1: float, y1: float) -> float:
         """∫ cost ds along the segment (np.inf when it crosses a lethal cell over a positive length)."""
-        return _segment_integral(self.data, (x0 - self.x_min) / self.res, (self.y_max - y0) / self.res,
+        return segment_integral(self.data, (x0 - self.x_min) / self.res, (self.y_max - y0) / self.res,
                                  (x1 - self.x_min) / self.res, (self.y_max - y1) / self.res, self.res)
 
     def segment_free(self, x0: float, y0: float, x1: float, y1: float) -> bool:
@@ -191,7 +191,7 @@ class CostField:
 
 
 @numba.njit(cache=True, nogil=True)
-def _segment_integral(data: np.ndarray, u0: float, v0: float, u1: float, v1: float, res: float) -> float:
+def segment_integral(data: np.ndarray, u0: float, v0: float, u1: float, v1: float, res: float) -> float:
     """Amanatides–Woo traversal: visit each cell the segment crosses with the length inside it.
 
     u is the column and v the row coordinate in pixels. Cells touched at a single point (the segment
@@ -248,7 +248,7 @@ def _segment_integral(data: np.ndarray, u0: float, v0: float, u1: float, v1: flo
 def _polyline_integral(data: np.ndarray, uv: np.ndarray, res: float) -> float:
     total = 0.0
     for i in range(uv.shape[0] - 1):
-        total += _segment_integral(data, uv[i, 0], uv[i, 1], uv[i + 1, 0], uv[i + 1, 1], res)
+        total += segment_integral(data, uv[i, 0], uv[i, 1], uv[i + 1, 0], uv[i + 1, 1], res)
         if not math.isfinite(total):
             return math.inf
     return total

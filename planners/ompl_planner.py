@@ -24,11 +24,11 @@ how many samples fit into the budget depends on the CPU.
 
 from __future__ import annotations
 
-import heapq
 import math
 import time
 from typing import Any, ClassVar
 
+import numba
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
@@ -37,7 +37,7 @@ from ompl import util as ou
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import GlobalPlanner
 from hybridnav.types import RasterMap, Route
-from planners.costmap import CostField
+from planners.costmap import CostField, segment_integral
 
 ou.setLogLevel(ou.LOG_NONE)  # failures come back as Route reasons; OMPL's console chatter is noise
 _seeded: list[int] = []
@@ -50,24 +50,16 @@ def _seed_once(seed: int) -> None:
 
 
 class _CostIntegral(ob.OptimizationObjective):
-    """∫ cost ds + λ·length along straight motions; memoised so PRM*'s query reuses roadmap edges."""
+    """∫ cost ds + λ·length along straight motions."""
 
-    def __init__(self, si: ob.SpaceInformation, field: CostField, length_weight: float, goal: np.ndarray,
-                 memo: bool) -> None:
+    def __init__(self, si: ob.SpaceInformation, field: CostField, length_weight: float, goal: np.ndarray) -> None:
         super().__init__(si)
         self.field = field
         self.lam = length_weight
         self.h = field.min_cost + length_weight  # cheapest cost per metre: admissible heuristic scale
         self.gx, self.gy = float(goal[0]), float(goal[1])
-        self.memo: dict[tuple[float, float, float, float], float] | None = {} if memo else None
 
     def segment(self, x0: float, y0: float, x1: float, y1: float) -> float:
-        if self.memo is not None:
-            key = (x0, y0, x1, y1) if (x0, y0) <= (x1, y1) else (x1, y1, x0, y0)
-            value = self.memo.get(key)
-            if value is None:
-                value = self.memo[key] = self.field.segment_cost(x0, y0, x1, y1) + self.lam * math.hypot(x1 - x0, y1 - y0)
-            return value
         return self.field.segment_cost(x0, y0, x1, y1) + self.lam * math.hypot(x1 - x0, y1 - y0)
 
     def stateCost(self, s: ob.State) -> ob.Cost:
@@ -144,7 +136,7 @@ class OMPLPlanner(GlobalPlanner):
         si = ss.getSpaceInformation()
         validator = _ExactMotionValidator(si, field)
         si.setMotionValidator(validator)
-        objective = _CostIntegral(si, field, self.length_weight, goal, memo=self.algorithm == "PRMstar")
+        objective = _CostIntegral(si, field, self.length_weight, goal)
         ss.setOptimizationObjective(objective)
         s_state, g_state = space.allocState(), space.allocState()
         s_state[0], s_state[1] = float(start[0]), float(start[1])
@@ -302,70 +294,96 @@ class PRMStar(OMPLPlanner):
 
     OMPL's PRM::solve checks for solutions on a second thread that calls the objective; with a
     Python objective that thread waits for the GIL the solving thread holds, and the call hangs.
-    So the roadmap grows single-threaded (`growRoadmap`, OMPL's k* = e(1 + 1/d)·log n neighbour rule),
-    start and goal join it the same way, and A* over the roadmap (edge weights memoised from the
-    objective OMPL already evaluated) finds the route.
+    So the roadmap grows single-threaded (`growRoadmap`, OMPL's k-nearest PRM* rule), start and goal
+    join it with the same k* = e(1 + 1/d)·log n rule, and a compiled Dijkstra over the roadmap, with
+    edge weights from the same exact integral, finds the route in milliseconds.
     """
 
     algorithm, name = "PRMstar", "ompl-prmstar"
 
     def _solve(self, ss: og.SimpleSetup, planner: Any, objective: _CostIntegral, field: CostField,
                start: np.ndarray, goal: np.ndarray, budget: float) -> tuple[np.ndarray | None, str]:
-        t_end = time.perf_counter() + budget
-        planner.growRoadmap(max(0.6 * budget, 1e-3))  # leave time for the query
+        planner.growRoadmap(max(0.85 * budget, 1e-3))  # the query below takes a few ms
         data = ob.PlannerData(ss.getSpaceInformation())
         planner.getPlannerData(data)
         n = int(data.numVertices())
-        xy = np.array([[data.getVertex(i).getState()[0], data.getVertex(i).getState()[1]] for i in range(n)]).reshape(-1, 2)
-        adjacency: list[list[int]] = [list(data.getEdges(i)) for i in range(n)]
+        states = [data.getVertex(i).getState() for i in range(n)]
+        xy = np.array([[s[0], s[1]] for s in states], dtype=np.float64).reshape(-1, 2)
+        edges = [(i, j) for i in range(n) for j in data.getEdges(i)]
         k = max(1, math.ceil(math.e * 1.5 * math.log(max(n + 2, 2))))
         s_idx, g_idx = n, n + 1
         xy = np.vstack([xy, start, goal])
-        adjacency += [[], []]
         if field.segment_free(*start, *goal):
-            adjacency[s_idx].append(g_idx)
+            edges += [(s_idx, g_idx), (g_idx, s_idx)]
         for idx in (s_idx, g_idx):
             d = np.hypot(*(xy[:n] - xy[idx]).T)
             for j in np.argsort(d)[:k].tolist():
                 if field.segment_free(*xy[idx], *xy[j]):
-                    adjacency[idx].append(j)
-                    adjacency[j].append(idx)
-        route = _astar_roadmap(xy, adjacency, s_idx, g_idx, objective, t_end)
-        if route is None:
-            return None, "Timeout" if time.perf_counter() >= t_end else "Infeasible"
-        return xy[route], "Exact solution"
+                    edges += [(idx, j), (j, idx)]
+        e = np.array(edges, dtype=np.int64).reshape(-1, 2)
+        order = np.argsort(e[:, 0], kind="stable")
+        e = e[order]
+        indptr = np.searchsorted(e[:, 0], np.arange(n + 3)).astype(np.int64)
+        uv = field.uv(xy)
+        parent = _roadmap_dijkstra(indptr, e[:, 1].copy(), uv, field.data, field.res, objective.lam, s_idx, g_idx)
+        if parent[g_idx] < 0:
+            return None, "Infeasible"
+        chain = [g_idx]
+        while chain[-1] != s_idx:
+            chain.append(int(parent[chain[-1]]))
+        return xy[chain[::-1]], "Exact solution"
 
     @staticmethod
     def _graph_states(planner: Any, si: ob.SpaceInformation) -> int:
         return int(planner.milestoneCount()) + 2
 
 
-def _astar_roadmap(xy: np.ndarray, adjacency: list[list[int]], s: int, g: int, objective: _CostIntegral,
-                   t_end: float) -> list[int] | None:
-    gx, gy = xy[g]
-    best = {s: 0.0}
-    parent = {s: -1}
-    heap = [(objective.h * math.hypot(xy[s, 0] - gx, xy[s, 1] - gy), 0.0, s)]
-    done: set[int] = set()
-    while heap:
-        _, cost, u = heapq.heappop(heap)
-        if u in done:
+@numba.njit(cache=True, nogil=True)
+def _roadmap_dijkstra(indptr: np.ndarray, indices: np.ndarray, uv: np.ndarray, data: np.ndarray, res: float,
+                      lam: float, s: int, g: int) -> np.ndarray:
+    """Lazy-deletion binary-heap Dijkstra over a CSR roadmap; edge cost = exact integral + λ·length."""
+    n = indptr.shape[0] - 1
+    dist = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    heap_key = np.empty(indices.shape[0] + 1)
+    heap_node = np.empty(indices.shape[0] + 1, dtype=np.int64)
+    size = 1
+    heap_key[0], heap_node[0], dist[s] = 0.0, s, 0.0
+    parent[s] = s
+    while size > 0:
+        key, u = heap_key[0], heap_node[0]
+        size -= 1
+        last_key, last_node = heap_key[size], heap_node[size]
+        i = 0
+        while True:  # sift the last item down from the root
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and heap_key[child + 1] < heap_key[child]:
+                child += 1
+            if heap_key[child] >= last_key:
+                break
+            heap_key[i], heap_node[i] = heap_key[child], heap_node[child]
+            i = child
+        heap_key[i], heap_node[i] = last_key, last_node
+        if key > dist[u]:
             continue
         if u == g:
-            chain = [g]
-            while parent[chain[-1]] >= 0:
-                chain.append(parent[chain[-1]])
-            return chain[::-1]
-        if time.perf_counter() > t_end:
-            return None
-        done.add(u)
-        ux, uy = xy[u]
-        for v in adjacency[u]:
-            if v in done:
-                continue
-            vx, vy = xy[v]
-            new = cost + objective.segment(float(ux), float(uy), float(vx), float(vy))
-            if new < best.get(v, math.inf):
-                best[v], parent[v] = new, u
-                heapq.heappush(heap, (new + objective.h * math.hypot(vx - gx, vy - gy), new, v))
-    return None
+            break
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            step = segment_integral(data, uv[u, 0], uv[u, 1], uv[v, 0], uv[v, 1], res)
+            step += lam * res * math.hypot(uv[v, 0] - uv[u, 0], uv[v, 1] - uv[u, 1])
+            if dist[u] + step < dist[v]:
+                dist[v] = dist[u] + step
+                parent[v] = u
+                j = size
+                size += 1
+                while j > 0:  # sift up
+                    p = (j - 1) // 2
+                    if heap_key[p] <= dist[v]:
+                        break
+                    heap_key[j], heap_node[j] = heap_key[p], heap_node[p]
+                    j = p
+                heap_key[j], heap_node[j] = dist[v], v
+    return parent

@@ -23,7 +23,7 @@ import logging
 
 import numpy as np
 
-from hybridnav.control.paths import project_points
+from hybridnav.control.paths import project_points, segment_distances
 from hybridnav.errors import HybridnavError
 from hybridnav.geometry import robot_to_world, world_to_robot
 from hybridnav.interfaces import SelectionContext, Selector
@@ -182,9 +182,15 @@ class CorridorSelector(Selector):
             if score is not None:
                 return np.where(valid, score, np.inf)
             return np.where(valid, np.asarray(candidates.distance, dtype=np.float64).reshape(-1), np.inf)
-        safe = np.where(np.isfinite(pts), pts, 0.0)
-        s_pts, d_pts = project_points(route, safe)
-        s_robot, _ = project_points(route, np.asarray(context.pose, dtype=np.float64)[:2])
+        robot = np.asarray(context.pose, dtype=np.float64)[:2]
+        safe = np.where(np.isfinite(pts), pts, robot)
+        seg_dist = segment_distances(route, robot[None], np.arange(len(route) - 1))[1][0]
+        s_robot, _ = project_points(route, robot)
+        # A point q's closest route segment lies within |q − robot| + d(robot, route) of q, hence
+        # within 2·reach + d(robot, route) of the robot: the other segments cannot win, skip them.
+        reach = float(np.linalg.norm(safe - robot, axis=-1).max())
+        near = np.flatnonzero(seg_dist <= 2.0 * reach + seg_dist.min() + 1e-9)
+        s_pts, d_pts = project_points(route, safe, near)
         cost = d_pts.mean(axis=1) - self.w_progress * (s_pts[:, -1] - float(s_robot))
         if score is not None:
             cost = cost + self.w_map * score
