@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from hybridnav.config import check_params
 from hybridnav.control.mpc import MPCTracker
 from hybridnav.control.paths import project
 from hybridnav.control.pd import PDTracker
@@ -130,6 +131,9 @@ def test_trackers_are_registered_and_bad_parameters_fail_clearly():
         tr = create("tracker", name)
         c = tr.command(np.zeros(3), np.zeros(2), LINE)
         assert math.isfinite(c.v) and math.isfinite(c.omega)
+    check_params(MPCTracker, {"horizon": 20, "solver": "fatrop", "v_max": 1}, "exp.toml[tracker]")
+    with pytest.raises(HybridnavError, match="'horizon' must be int"):
+        check_params(MPCTracker, {"horizon": "20"}, "exp.toml[tracker]")
     with pytest.raises(HybridnavError, match="'horizon'"):
         MPCTracker(horizon=1)
     with pytest.raises(HybridnavError, match="'solver'"):

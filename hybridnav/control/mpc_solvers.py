@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -289,7 +290,9 @@ class RTISolver(MPCSolver):
         # H = JᵀJ, g = Jᵀ(r − J·Ū); a tiny Levenberg term keeps H positive definite.
         H = J.T @ J + 1e-8 * ca.SX.eye(2 * n)
         g = J.T @ (r - J @ U)
-        fopts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}} if jit else {}
+        # jit writes its C source and shared object; keep them out of the working directory.
+        fopts = {"jit": True, "compiler": "shell", "jit_cleanup": True, "jit_options": {
+            "flags": ["-O2"], "verbose": False, "directory": tempfile.gettempdir() + os.sep}} if jit else {}
         H = ca.densify(H)
         self.qp_data = ca.Function("mpc_gn", [U, P], [H, g], fopts)
         D = np.eye(2 * n) - np.eye(2 * n, k=-2)  # row k: u_k − u_{k−1}; the first pair is offset by u_{−1}

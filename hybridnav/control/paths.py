@@ -41,19 +41,30 @@ def cumulative_length(path: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
 
 
-def project_points(path: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arc length of the closest polyline point and the distance to it, for points (..., 2) at once."""
+def segment_distances(path: np.ndarray, points: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For points (M, 2) and segment indices (S,): the closest fraction t along and the distance to each, (M, S)."""
+    a, d = path[segments], path[segments + 1] - path[segments]
+    dx = points[:, 0:1] - a[:, 0]
+    dy = points[:, 1:2] - a[:, 1]
+    t = np.clip((dx * d[:, 0] + dy * d[:, 1]) / (d[:, 0] ** 2 + d[:, 1] ** 2), 0.0, 1.0)
+    return t, np.hypot(dx - t * d[:, 0], dy - t * d[:, 1])
+
+
+def project_points(path: np.ndarray, points: np.ndarray, segments: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length of the closest polyline point and the distance to it, for points (..., 2) at once.
+
+    `segments` (indices) limits the search to those segments, for callers that can prove the rest
+    are too far away; arc lengths stay those of the whole path.
+    """
     pts = np.asarray(points, dtype=np.float64)
     flat = pts.reshape(-1, 2)
-    a, d = path[:-1], np.diff(path, axis=0)
-    rel = flat[:, None, :] - a[None]  # (M, S, 2)
-    t = np.clip(np.einsum("msj,sj->ms", rel, d) / np.einsum("sj,sj->s", d, d), 0.0, 1.0)
-    dist = np.linalg.norm(rel - t[..., None] * d[None], axis=-1)
-    i = np.argmin(dist, axis=1)
+    idx = np.arange(len(path) - 1) if segments is None else np.asarray(segments)
+    t, dist = segment_distances(path, flat, idx)
+    j = np.argmin(dist, axis=1)
     rows = np.arange(len(flat))
-    seg_len = np.linalg.norm(d, axis=1)
-    s = cumulative_length(path)[i] + t[rows, i] * seg_len[i]
-    return s.reshape(pts.shape[:-1]), dist[rows, i].reshape(pts.shape[:-1])
+    seg = idx[j]
+    s = cumulative_length(path)[seg] + t[rows, j] * np.linalg.norm(path[seg + 1] - path[seg], axis=1)
+    return s.reshape(pts.shape[:-1]), dist[rows, j].reshape(pts.shape[:-1])
 
 
 def project(path: np.ndarray, point: np.ndarray) -> tuple[float, float]:
