@@ -19,11 +19,12 @@ Backends (names for `MPCTracker(solver=...)`; measured medians are in hybridnav/
   constraints; the rate constraints become stage-local by carrying u_{k−1} in the state.
 - "sqp-<qp>" (qrqp, qpoases): sqpmethod, exact Hessian, on the same multiple-shooting NLP
   (qrqp stalls for seconds on hard starts; qpoases works but is slower than IPOPT).
-- "rti-<qp>" (qp in qpoases, daqp, osqp, hpipm… any casadi conic): real-time iteration. One
+- "rti-<qp>" (qp = daqp, qpoases, osqp, or another dense-capable casadi conic; hpipm would need
+  its OCP structure options and is not wired): real-time iteration. One
   Gauss-Newton step per tick on the single-shooting (condensed) problem: the residual vector r(U)
   and its Jacobian are one SX function of the warm start, so the QP is dense in the 2N controls
   with the 2N rate constraints as its only general constraints. `iterations` > 1 makes it a full
-  Gauss-Newton SQP.
+  Gauss-Newton SQP (stopping early once a step is below 1e-7).
 A "-jit" suffix on an RTI name compiles the QP builder with gcc (casadi jit, shell compiler).
 """
 
