@@ -138,3 +138,28 @@ def test_trackers_are_registered_and_bad_parameters_fail_clearly():
         MPCTracker(horizon=1)
     with pytest.raises(HybridnavError, match="'solver'"):
         MPCTracker(solver="acados")
+
+
+def test_mpc_keeps_its_bounds_when_the_path_jumps_every_decision(mpc):
+    # The agent swaps the candidate path at 4 Hz; the rate bounds must hold across swaps too.
+    mpc.reset()
+    pose, vel, cmds = np.zeros(3), np.zeros(2), []
+    for tick in range(60):
+        side = 1.0 if (tick // 3) % 2 == 0 else -1.0
+        path = pose[:2] + np.array([[0.5, 0.3 * side], [1.0, 0.8 * side], [1.5, 1.5 * side]])
+        c = mpc.command(pose, vel, path)
+        assert mpc.last_status == "solved"
+        cmds.append((c.v, c.omega))
+        vel = np.array([c.v, c.omega])
+        pose = pose + 0.1 * np.array([c.v * math.cos(pose[2]), c.v * math.sin(pose[2]), c.omega])
+    assert_bounds(np.array(cmds), mpc)
+
+
+def test_pd_and_pure_pursuit_turn_on_the_spot_towards_a_target_behind():
+    behind = np.array([[-1.0, 0.5], [-2.0, 1.0], [-3.0, 1.5], [-4.0, 2.0]])
+    pd = PDTracker(dt=0.25, omega_max=1.0).command(np.zeros(3), np.zeros(2), behind)
+    pp = PurePursuitTracker(omega_max=1.0).command(np.zeros(3), np.zeros(2), behind)
+    assert pd.v == 0.0 and pd.omega == 1.0  # left, towards +y
+    assert pp.v == 0.0 and pp.omega == 1.0
+    done = PDTracker().command(np.array([5.0, 0.0, 0.0]), np.zeros(2), np.array([[0.0, 0.0], [4.0, 0.0]]))
+    assert done.v == 0.0 and done.omega == 0.0  # past the end of the path: stop
