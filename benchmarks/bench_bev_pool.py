@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -91,6 +92,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    print(f"torch {torch.__version__}, {args.threads} threads, load average {os.getloadavg()[0]:.1f} "
+          "(other jobs on the CPU inflate absolute times; ratios are in-process)")
     paper_cam = [feature_camera(FrontCameraSpec().model(), 128, 96, 8)]  # the world's camera, as LBPM uses it
     run("paper, 1 frame", paper_cam, BEVGrid(), DepthBins(), 64, 1, args.repeats)
     run("paper, 7 frames", paper_cam, BEVGrid(), DepthBins(), 64, 7, args.repeats)

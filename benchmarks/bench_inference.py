@@ -14,7 +14,7 @@ GNM (baselines.gnm:GNM) is timed on the same frames when it is importable.
 from __future__ import annotations
 
 import argparse
-import contextlib
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -43,6 +43,8 @@ def main() -> None:
     parser.add_argument("--bf16", action="store_true", help="also time LBPM under bf16 autocast")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    print(f"torch {torch.__version__}, {args.threads} threads, load average {os.getloadavg()[0]:.1f} "
+          "(other jobs on the CPU inflate absolute times)")
     torch.manual_seed(0)
     model = LBPM().eval()
     p, k = model.context_size, args.candidates
@@ -65,16 +67,13 @@ def main() -> None:
         context, current, _ = window(i)
         return model.propose(context, current, goal, k, seed=i)
 
-    def autocast() -> contextlib.AbstractContextManager[object]:
-        return torch.autocast("cpu", dtype=torch.bfloat16) if args.bf16 else contextlib.nullcontext()
-
     rows = [("LBPM cold (7 frames encoded)", median_ms(cold, args.steps))]
     model.clear_cache()
     rows.append(("LBPM cached (1 new frame, ids)", median_ms(cached, args.steps)))
     model.clear_cache()
     rows.append(("LBPM cached (1 new frame, pixel digest)", median_ms(digest, args.steps)))
     if args.bf16:
-        with autocast():
+        with torch.autocast("cpu", dtype=torch.bfloat16):
             model.clear_cache()
             rows.append(("LBPM cached, bf16 autocast", median_ms(cached, args.steps)))
             rows.append(("LBPM cold, bf16 autocast", median_ms(cold, args.steps)))
@@ -94,7 +93,7 @@ def main() -> None:
     print(f"LBPM default size ({sum(q.numel() for q in model.parameters()) / 1e6:.2f} M params), context {p}, "
           f"K={k}, {args.threads} threads, median of {args.steps} steps")
     for name, ms in rows:
-        print(f"  {name:42s} {ms:8.2f} ms   {ref / ms:5.2f}x vs LBPM cold")
+        print(f"  {name:42s} {ms:8.2f} ms   {ref / ms:5.2f}x faster than LBPM cold")
 
 
 if __name__ == "__main__":
