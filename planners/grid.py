@@ -21,6 +21,7 @@ import time
 import numba
 import numpy as np
 
+from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import GlobalPlanner
 from hybridnav.types import RasterMap, Route
 from planners.costmap import CostField
@@ -127,6 +128,8 @@ class GridAStarPlanner(GlobalPlanner):
     """Exact grid optimum; `time_budget` is ignored (the search always finishes, ~0.1 s at 1000×1000)."""
 
     def __init__(self, length_weight: float = 0.0, allow_corner_cutting: bool = False) -> None:
+        if not (length_weight >= 0 and math.isfinite(length_weight)):
+            raise HybridnavError(f"global_planner 'grid-astar': length_weight must be >= 0, got {length_weight}")
         self.length_weight = float(length_weight)
         self.allow_corner_cutting = bool(allow_corner_cutting)
 

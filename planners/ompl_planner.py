@@ -35,6 +35,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from hybridnav.errors import HybridnavError
+from hybridnav.geometry import path_length
 from hybridnav.interfaces import GlobalPlanner
 from hybridnav.types import RasterMap, Route
 from planners.costmap import CostField, segment_integral
@@ -154,6 +155,7 @@ class OMPLPlanner(GlobalPlanner):
         waypoints, status = self._solve(ss, planner, objective, field, start, goal, time_budget - reserve)
         solve_time = time.perf_counter() - solve_t0
         self.last_stats.update(status=status, time=solve_time, graph_states=self._graph_states(planner, si))
+        planner.clear()  # frees BIT*'s graph, which otherwise outlives the plan (nanobind reports it at exit)
         if waypoints is None:
             detail = "only an approximate solution, goal not reached" if status == "Approximate solution" else status
             reason = f"no route within the {time_budget:.3g} s budget ({detail})"
@@ -208,10 +210,7 @@ class OMPLPlanner(GlobalPlanner):
 
 def route_objective(field: CostField, waypoints: np.ndarray, length_weight: float) -> float:
     """The planners' objective for a polyline: exact cost integral + λ·length (inf if it crosses a lethal cell)."""
-    if not field.path_free(waypoints):
-        return math.inf
-    length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum()) if len(waypoints) > 1 else 0.0
-    return field.path_cost(waypoints) + length_weight * length
+    return field.path_cost(waypoints) + length_weight * path_length(waypoints)
 
 
 def _path_xy(path: og.PathGeometric) -> np.ndarray:
