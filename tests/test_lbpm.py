@@ -151,7 +151,8 @@ def test_feature_cache_reencodes_only_new_frames_and_changes_nothing() -> None:
 def test_checkpoint_round_trip(tmp_path: Path) -> None:
     from hybridnav.train.checkpoint import load_model, save_checkpoint
 
-    model = tiny(camera=LBPM(**TINY).camera.to_dict())
+    model = tiny()
+    assert model.config()["camera"]["cam_to_robot"][2][3] == pytest.approx(0.9)  # the world camera, stored
     batch = make_batch()
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     for _ in range(2):  # move weights and BN statistics away from init

@@ -78,6 +78,7 @@ class LBPM(nn.Module, LocalModel):
         except (KeyError, TypeError, ValueError) as exc:
             raise HybridnavError(f"lbpm: key 'camera' is not a CameraModel.to_dict() table ({exc}); "
                                  "give width, height, fx, fy, cx, cy and a 4x4 cam_to_robot") from exc
+        self._config["camera"] = self.camera.to_dict()  # checkpoints keep the geometry they were trained with
         self.feature_camera = feature_camera(self.camera, image_width, image_height, LIFT_STRIDE)
         self._plans: dict[str, PoolPlan] = {"cpu": pool_plan([self.feature_camera], self.grid, self.bins)}
 
