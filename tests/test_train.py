@@ -173,3 +173,10 @@ def test_kill_between_write_and_pointer_swap_leaves_previous_valid(tmp_path: Pat
 def test_pointer_json_is_readable(tmp_path: Path):
     save_checkpoint(tmp_path, _fresh(), "tiny-train-test", tag="epoch_0004", trainer={"epoch": 4})
     assert json.loads((tmp_path / "latest.json").read_text())["epoch"] == 4
+
+
+def test_resume_into_a_directory_of_another_model_config_is_refused(tmp_path: Path):
+    fit(_fresh(), TinyData(), tmp_path, model_name="tiny-train-test", epochs=1, batch_size=8, device="cpu")
+    with pytest.raises(HybridnavError, match="another --out"):
+        fit(TinyModel(width=4), TinyData(), tmp_path, model_name="tiny-train-test", epochs=2, batch_size=8,
+            device="cpu")

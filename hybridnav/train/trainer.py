@@ -12,6 +12,7 @@ restored from the checkpoint; the weights come from the same file the next epoch
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -71,19 +72,20 @@ def _epoch_seed(seed: int, epoch: int) -> int:
     return (seed * 1_000_003 + epoch * 7919 + 17) % (2**63 - 1)
 
 
-def _autocast(device: torch.device, bf16: bool) -> contextlib.AbstractContextManager[Any]:
+def autocast_context(device: torch.device, bf16: bool) -> contextlib.AbstractContextManager[Any]:
+    """bf16 autocast on `device` when asked, else a no-op (fp32)."""
     if not bf16:
         return contextlib.nullcontext()
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
 
 
-def test_loss(model: nn.Module, data: TrainingData, device: torch.device, batch_size: int,
+def evaluate_loss(model: nn.Module, data: TrainingData, device: torch.device, batch_size: int,
               bf16: bool = False, channels_last: bool = False) -> dict[str, float]:
     """Mean loss and loss parts over the test split, weighted by batch size."""
     model.eval()
     totals: dict[str, float] = {}
     count = 0
-    with torch.no_grad(), _autocast(device, bf16):
+    with torch.no_grad(), autocast_context(device, bf16):
         for batch in data.test_batches(batch_size):
             n = _batch_len(batch)
             loss, parts = model.loss(to_device(batch, device, channels_last))
@@ -108,11 +110,11 @@ def _hyper(model_name: str, lr: float, batch_size: int, seed: int, bf16: bool) -
 def _resume(model: nn.Module, optimizer: torch.optim.Optimizer, out: Path, kind: str,
             hyper: dict[str, Any]) -> tuple[int, list[dict[str, Any]]]:
     meta = read_config(out)
-    config_fn = getattr(model, "config")
-    if meta["kind"] != kind or meta["name"] != hyper["model_name"] or meta["config"] != config_fn():
+    config = json.loads(json.dumps(getattr(model, "config")()))  # as saved: tuples become lists
+    if meta["kind"] != kind or meta["name"] != hyper["model_name"] or meta["config"] != config:
         raise HybridnavError(
             f"{out}: holds a {meta['name']} checkpoint with config {meta['config']}, not {hyper['model_name']} "
-            f"with {config_fn()}; use another --out directory (or delete this one) to train a different model")
+            f"with {config}; use another --out directory (or delete this one) to train a different model")
     state = load_training_state(out)
     saved = {k: state.trainer.get(k) for k in hyper}
     if saved != hyper:
@@ -169,7 +171,7 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
         progress = bar(f"{model_name} epoch {epoch + 1}/{epochs}", total=n_batches, unit="batch")
         try:
             for batch in data.train_batches(epoch, batch_size, seed):
-                with _autocast(dev, bf16):
+                with autocast_context(dev, bf16):
                     loss, parts = model.loss(to_device(batch, dev, channels_last))
                 value = float(loss.detach())
                 if not math.isfinite(value):
@@ -187,7 +189,7 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
             progress.close()
         record: dict[str, Any] = {"epoch": epoch + 1, "train_seconds": time.perf_counter() - t0}
         record.update({f"train_{k}": v / max(steps, 1) for k, v in sums.items()})
-        record.update(test_loss(model, data, dev, batch_size, bf16, channels_last))
+        record.update(evaluate_loss(model, data, dev, batch_size, bf16, channels_last))
         if evaluate is not None:
             model.eval()
             with torch.no_grad():
