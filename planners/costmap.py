@@ -262,6 +262,8 @@ def to_nav2_values(cost: RasterMap, robot_radius: float = 0.0, unknown: np.ndarr
     """uint8 costmap_2d values: 0 free (cost ≤ lo), 1..252 linear in (lo, hi], 253 inscribed, 254 lethal, 255 unknown.
 
     `scale` = (lo, hi) in cost per metre, default the map's finite range; returned so a reader can invert it.
+    253 marks free cells within `robot_radius` of a lethal one, so export the map before `inflate`
+    (which makes those cells lethal) to keep Nav2's inscribed/lethal distinction.
     """
     data = np.asarray(cost.data, dtype=np.float64)
     lethal = ~np.isfinite(data)

@@ -24,6 +24,7 @@ how many samples fit into the budget depends on the CPU.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from typing import Any, ClassVar
@@ -302,29 +303,32 @@ class PRMStar(OMPLPlanner):
 
     def _solve(self, ss: og.SimpleSetup, planner: Any, objective: _CostIntegral, field: CostField,
                start: np.ndarray, goal: np.ndarray, budget: float) -> tuple[np.ndarray | None, str]:
-        planner.growRoadmap(max(0.85 * budget, 1e-3))  # the query below takes a few ms
+        planner.growRoadmap(max(0.75 * budget, 1e-3))  # the rest is for extracting and querying the roadmap
         data = ob.PlannerData(ss.getSpaceInformation())
         planner.getPlannerData(data)
         n = int(data.numVertices())
         states = [data.getVertex(i).getState() for i in range(n)]
         xy = np.array([[s[0], s[1]] for s in states], dtype=np.float64).reshape(-1, 2)
-        edges = [(i, j) for i in range(n) for j in data.getEdges(i)]
+        neighbours = [data.getEdges(i) for i in range(n)]
+        counts = np.fromiter(map(len, neighbours), dtype=np.int64, count=n)
+        src = [np.repeat(np.arange(n, dtype=np.int64), counts)]
+        dst = [np.fromiter(itertools.chain.from_iterable(neighbours), dtype=np.int64, count=int(counts.sum()))]
         k = max(1, math.ceil(math.e * 1.5 * math.log(max(n + 2, 2))))
         s_idx, g_idx = n, n + 1
         xy = np.vstack([xy, start, goal])
-        if field.segment_free(*start, *goal):
-            edges += [(s_idx, g_idx), (g_idx, s_idx)]
+        extra = [(s_idx, g_idx)] if field.segment_free(*start, *goal) else []
         for idx in (s_idx, g_idx):
             d = np.hypot(*(xy[:n] - xy[idx]).T)
-            for j in np.argsort(d)[:k].tolist():
-                if field.segment_free(*xy[idx], *xy[j]):
-                    edges += [(idx, j), (j, idx)]
-        e = np.array(edges, dtype=np.int64).reshape(-1, 2)
-        order = np.argsort(e[:, 0], kind="stable")
-        e = e[order]
-        indptr = np.searchsorted(e[:, 0], np.arange(n + 3)).astype(np.int64)
+            extra += [(idx, j) for j in np.argsort(d)[:k].tolist() if field.segment_free(*xy[idx], *xy[j])]
+        if extra:
+            pairs = np.array(extra, dtype=np.int64)
+            src += [pairs[:, 0], pairs[:, 1]]
+            dst += [pairs[:, 1], pairs[:, 0]]
+        sources, targets = np.concatenate(src), np.concatenate(dst)
+        order = np.argsort(sources, kind="stable")
+        indptr = np.searchsorted(sources[order], np.arange(n + 3)).astype(np.int64)
         uv = field.uv(xy)
-        parent = _roadmap_dijkstra(indptr, e[:, 1].copy(), uv, field.data, field.res, objective.lam, s_idx, g_idx)
+        parent = _roadmap_dijkstra(indptr, targets[order], uv, field.data, field.res, objective.lam, s_idx, g_idx)
         if parent[g_idx] < 0:
             return None, "Infeasible"
         chain = [g_idx]
