@@ -16,6 +16,9 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import numpy as np  # noqa: E402
+
+from eval.store import ResultStore  # noqa: E402
 from eval.sweep import run_sweep  # noqa: E402
 
 CONFIG = """
@@ -64,12 +67,16 @@ def main() -> None:
             summary = run_sweep(config, Path(tmp) / f"out{i}", executor=executor, workers=workers)
             if summary["failed"]:
                 raise SystemExit(f"{label}: {summary['failures'][0]}")
-            results.append((label, summary["episodes_per_min"], summary["elapsed_s"]))
+            with ResultStore(Path(tmp) / f"out{i}") as store:
+                wall = float(np.median([r.wall_s for r in store.rows()]))
+            results.append((label, summary["episodes_per_min"], summary["elapsed_s"], wall))
     reference = results[0][1]
     print(f"\n{args.episodes} episodes of {args.time_limit:g} s simulated, world {args.size:g} m, "
           f"{os.cpu_count()} CPUs")
-    for label, rate, elapsed in results:
-        print(f"{label:40s} {rate:7.2f} episodes/min  ({elapsed:6.1f} s)  x{rate / reference:.2f}")
+    print("end-to-end includes worker start-up (imports, world build, JIT); median = one episode inside a worker")
+    for label, rate, elapsed, wall in results:
+        print(f"{label:40s} {rate:7.2f} episodes/min end-to-end ({elapsed:6.1f} s, x{rate / reference:.2f})  "
+              f"median episode {wall:5.2f} s")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -25,6 +26,22 @@ EXECUTORS = ("local", "ray")
 
 def _died(task: EpisodeTask, why: str) -> dict[str, Any]:
     return {"status": "failed", "error": f"worker process died while running {task.key}: {why}", "wall_s": 0.0}
+
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS", "LP_NUM_THREADS")
+
+
+@contextmanager
+def worker_threads(n: int) -> Iterator[None]:
+    """Spawned workers inherit these at start: N workers × all-core BLAS/llvmpipe pools oversubscribe
+    the CPU (Ray does the same for its workers). Variables the user set are left alone."""
+    added = [v for v in THREAD_VARS if v not in os.environ]
+    os.environ.update({v: str(n) for v in added})
+    try:
+        yield
+    finally:
+        for v in added:
+            os.environ.pop(v, None)
 
 
 class InlineExecutor:
@@ -51,10 +68,11 @@ class LocalExecutor:
         return cf.ProcessPoolExecutor(max_workers=workers, mp_context=self.context)
 
     def run(self, tasks: list[EpisodeTask], on_result: OnResult) -> None:
-        suspects = self._run_batch(tasks, on_result, self.workers)
-        for task in suspects:  # isolate: one task per fresh single-worker pool
-            for again in self._run_batch([task], on_result, 1):
-                on_result(again, _died(again, "it killed its worker when run alone"))
+        with worker_threads(max(1, (os.cpu_count() or 1) // self.workers)):
+            suspects = self._run_batch(tasks, on_result, self.workers)
+            for task in suspects:  # isolate: one task per fresh single-worker pool
+                for again in self._run_batch([task], on_result, 1):
+                    on_result(again, _died(again, "it killed its worker when run alone"))
 
     def _run_batch(self, tasks: list[EpisodeTask], on_result: OnResult, workers: int) -> list[EpisodeTask]:
         """Run tasks; return those caught in flight when the pool broke (not yet reported)."""
