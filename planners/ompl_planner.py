@@ -303,7 +303,8 @@ class PRMStar(OMPLPlanner):
 
     def _solve(self, ss: og.SimpleSetup, planner: Any, objective: _CostIntegral, field: CostField,
                start: np.ndarray, goal: np.ndarray, budget: float) -> tuple[np.ndarray | None, str]:
-        planner.growRoadmap(max(0.75 * budget, 1e-3))  # the rest is for extracting and querying the roadmap
+        # Extracting and querying the roadmap took ~45 % of the growing time (1000×1000 map): grow for 60 %.
+        planner.growRoadmap(max(0.6 * budget, 1e-3))
         data = ob.PlannerData(ss.getSpaceInformation())
         planner.getPlannerData(data)
         n = int(data.numVertices())
