@@ -165,10 +165,10 @@ def bev_pool_naive(depth: torch.Tensor, feat: torch.Tensor, cameras: Sequence[Ca
     i, j, inside = grid.cell_indices(geom)
     frustum = depth.unsqueeze(-1) * feat.permute(0, 1, 3, 4, 2).unsqueeze(2)  # (B, N, D, H, W, C)
     x = frustum.reshape(-1, channels)
-    cell = torch.from_numpy(i * grid.ny + j).reshape(1, -1)
-    sample = torch.arange(batch)[:, None]
+    cell = torch.from_numpy(i * grid.ny + j).reshape(1, -1).to(depth.device)
+    sample = torch.arange(batch, device=depth.device)[:, None]
     ranks = (sample * grid.num_cells + cell).reshape(-1)
-    kept = torch.from_numpy(inside).reshape(1, -1).expand(batch, -1).reshape(-1)
+    kept = torch.from_numpy(inside).to(depth.device).reshape(1, -1).expand(batch, -1).reshape(-1)
     x, ranks = x[kept], ranks[kept]
     order = ranks.argsort()
     x, ranks = x[order], ranks[order]
