@@ -101,9 +101,17 @@ class BenchmarkDB:
 
     def experiment(self, name: str, timelimit: float, runcount: int, seed: int, setup: str,
                    properties: dict[str, Any]) -> int:
-        """Id of the experiment called `name`, created with OMPL's columns (+ property columns) if new."""
-        row = self.conn.execute("SELECT id FROM experiments WHERE name = ?", (name,)).fetchone()
+        """Id of the experiment called `name`, created with OMPL's columns (+ property columns) if new.
+
+        Resuming an experiment with another time limit or setup would mix incomparable runs, so it fails.
+        """
+        row = self.conn.execute("SELECT id, timelimit, setup FROM experiments WHERE name = ?", (name,)).fetchone()
         if row:
+            if (row[1], row[2]) != (timelimit, setup):
+                raise HybridnavError(f"{self.path}[experiments.{name}]: was run with time limit {row[1]} s and setup "
+                                     f"'{row[2]}', not {timelimit} s and '{setup}'; resume with the same options "
+                                     "or use another --out folder")
+            self.conn.execute("UPDATE experiments SET runcount = MAX(runcount, ?) WHERE id = ?", (runcount, row[0]))
             return int(row[0])
         have = {r[1] for r in self.conn.execute("PRAGMA table_info(experiments)")}
         for key, value in properties.items():

@@ -94,6 +94,9 @@ def test_bench_cli_end_to_end_and_resume(tmp_path, capsys):
     conn.close()
     assert main(args) == 0  # resumed: nothing re-run, nothing duplicated
     assert sqlite3.connect(tmp_path / "results.db").execute("SELECT COUNT(*) FROM runs").fetchone() == (4,)
+    capsys.readouterr()
+    args[args.index("--time-budget") + 1] = "0.2"
+    assert main(args) == 2 and "same options" in capsys.readouterr().err  # would mix budgets
 
 
 def test_unknown_planner_is_a_clear_error(tmp_path, capsys):
