@@ -295,9 +295,12 @@ def test_cli_world_render_writes_pngs(tmp_path, capsys):
 
 
 def test_step_before_reset_is_an_error():
-    w = MujocoOutdoorWorld(world_seed=0, size_m=SIZE)
-    with pytest.raises(HybridnavError, match="reset"):
-        w.step(Command(1.0, 0.0))
+    with MujocoOutdoorWorld(world_seed=0, size_m=SIZE) as w:
+        with pytest.raises(HybridnavError, match="reset"):
+            w.step(Command(1.0, 0.0))
+        w.reset(seed=0)
+        w.close()
+        w.step(Command(1.0, 0.0))  # a closed world re-creates its renderer on demand
 
 
 def test_dt_sets_simulated_time_per_step():

@@ -197,6 +197,12 @@ class MujocoOutdoorWorld(World):
             self._renderer.close()
             self._renderer = None
 
+    def __enter__(self) -> MujocoOutdoorWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     # ----------------------------------------------------------------- internals
     def _static_obstacle_geoms(self) -> np.ndarray:
         """World-body geoms other than the ground: the ones far-culling may hide from the front view."""
