@@ -32,7 +32,7 @@ TRAJECTORY_PERIOD_S = 0.5  # stored trajectories are downsampled to this spacing
 OVERHEAD_MAX_PX = 768  # overhead thumbnails sent to the store for trajectory plots
 _CACHE_WORLDS, _CACHE_AGENTS = 3, 8
 
-_worlds: OrderedDict[str, tuple[World, FreeSpace, str]] = OrderedDict()
+_worlds: OrderedDict[str, tuple[World, FreeSpace]] = OrderedDict()
 _agents: OrderedDict[str, Agent] = OrderedDict()
 _prepared = False
 
@@ -134,13 +134,11 @@ def _lru_get(cache: OrderedDict, key: str, limit: int, make: Any) -> Any:
     return value
 
 
-def _world(task: EpisodeTask) -> tuple[World, FreeSpace, str]:
-    def make() -> tuple[World, FreeSpace, str]:
+def _world(task: EpisodeTask) -> tuple[World, FreeSpace]:
+    def make() -> tuple[World, FreeSpace]:
         world = task.world.build()
         planner = task.reference_planner.build() if task.reference_planner else None
-        space = FreeSpace(world, planner)
-        terrain = hashlib.sha1(np.ascontiguousarray(space.grid.data).tobytes()).hexdigest()[:12]
-        return world, space, terrain
+        return world, FreeSpace(world, planner)
 
     key = json.dumps([task.world.to_dict(), task.reference_planner.to_dict() if task.reference_planner else None],
                      sort_keys=True, default=str)
@@ -182,9 +180,9 @@ def run_task(task: EpisodeTask) -> dict[str, Any]:
     result: dict[str, Any] = {"pid": os.getpid(), "world_key": world_key(task)}
     try:
         _prepare_process(task.plugins)
-        world, space, terrain = _world(task)
+        world, space = _world(task)
         agent = _agent(task.agent)
-        plan = sample_episode(task.scenario, world, space, task.seed, terrain)
+        plan = sample_episode(task.scenario, world, space, task.seed)
         seed_everything(derive_seed("run", task.agent.name, task.scenario.name, task.seed))
         recorder = None
         if task.record_path:
@@ -193,7 +191,7 @@ def run_task(task: EpisodeTask) -> dict[str, Any]:
             recorder = EpisodeRecorder(task.record_path, f"{task.agent.name} / {task.scenario.name} / {task.seed}")
         metrics, traj = run_episode(world, agent, plan, task.scenario,
                                     derive_seed("world", task.scenario.sampling_key(), task.seed), recorder)
-        metrics.update({"kind": task.scenario.kind, "difficulty": task.scenario.difficulty, "terrain": terrain})
+        metrics.update({"kind": task.scenario.kind, "difficulty": task.scenario.difficulty})
         result.update(status="ok", metrics=metrics, trajectory=downsample(traj),
                       goals=np.round(plan.goals, 3).tolist(), start=np.round(plan.start, 3).tolist())
         if task.send_overhead:

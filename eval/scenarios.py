@@ -1,4 +1,4 @@
-"""Drawing episodes: start pose and GNSS goals, deterministic in (scenario, seed, terrain).
+"""Drawing episodes: start pose and GNSS goals, deterministic in (scenario, seed) on a given world.
 
 Start and goals stand on free ground (the true cost grid, eroded by the robot's clearance) and every
 goal is reachable on that grid, checked with the experiment's reference (exact grid) planner, whose
@@ -59,8 +59,7 @@ class FreeSpace:
         self.free = ~blocked
         self.cost = grid.with_data(np.where(blocked, np.inf, 1.0))  # 1 per metre: route length = path length
         self.planner = planner
-        self.free_cells = np.argwhere(self.free)
-        if len(self.free_cells) == 0:
+        if not self.free.any():
             raise HybridnavError("world has no free ground to place a robot on; check the world's cost_grid()")
 
     def is_free(self, xy: np.ndarray) -> np.ndarray:
@@ -72,9 +71,16 @@ class FreeSpace:
         return bool(self.is_free(pts).all())
 
     def sample_point(self, rng: np.random.Generator) -> np.ndarray:
-        rc = self.free_cells[rng.integers(len(self.free_cells))]
-        jitter = rng.uniform(-0.5, 0.5, size=2) * self.grid.resolution
-        return self.grid.pixel_to_world(rc) + jitter
+        """Uniform over free ground by rejection in fixed-size batches: the draws do not depend on the
+        grid's resolution, so worlds that differ only in map resolution get the same episodes."""
+        x0, x1, y0, y1 = self.grid.extent
+        lo, hi = np.array([x0, y0]) + EDGE_MARGIN_M, np.array([x1, y1]) - EDGE_MARGIN_M
+        for _ in range(64):
+            pts = rng.uniform(lo, hi, size=(64, 2))
+            free = self.is_free(pts)
+            if free.any():
+                return pts[int(np.argmax(free))]
+        raise HybridnavError("no free ground found in 4096 random draws; check the world's cost_grid()")
 
     def shortest(self, a: np.ndarray, b: np.ndarray) -> tuple[float, str] | None:
         """(route length a → b on free ground, how it was found), or None if unreachable."""
@@ -163,9 +169,10 @@ def _route(spec: ScenarioSpec, space: FreeSpace, canopies: np.ndarray, rng: np.r
                          f"≥{spec.min_turn_deg}° on free ground; use a larger world or shorter legs")
 
 
-def sample_episode(spec: ScenarioSpec, world: World, space: FreeSpace, seed: int, terrain: str) -> EpisodePlan:
-    """The episode for (scenario sampling parameters, seed, terrain); independent of the agent."""
-    rng = np.random.default_rng(derive_seed("episode", spec.sampling_key(), seed, terrain))
+def sample_episode(spec: ScenarioSpec, world: World, space: FreeSpace, seed: int) -> EpisodePlan:
+    """The episode for (scenario sampling parameters, seed) on this world; independent of the agent and
+    of degradation knobs, so paired comparisons see the same starts and goals."""
+    rng = np.random.default_rng(derive_seed("episode", spec.sampling_key(), seed))
     canopy = 0.0
     if spec.kind == "route":
         start, goals, shortest, canopy = _route(spec, space, _canopies(world), rng)

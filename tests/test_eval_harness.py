@@ -317,3 +317,24 @@ def test_failed_episodes_are_skipped_on_resume_unless_retried(tmp_path: Path) ->
     assert (first["ok"], first["failed"]) == (1, 1)
     assert again["ran"] == 0 and again["skipped"] == 2
     assert retried["ran"] == 1 and retried["failed"] == 1 and len(store_rows(tmp_path / "o")) == 2
+
+
+def test_degradation_knobs_keep_the_same_episodes(tmp_path: Path) -> None:
+    scen = """
+[[scenarios]]
+name = "medium"
+difficulty = "medium"
+time_limit_s = 1
+
+[[scenarios]]
+name = "medium, coarse map, noisy GNSS"
+difficulty = "medium"
+time_limit_s = 1
+world = { resolution = 0.4, gnss_noise_m = 2.0 }
+"""
+    run_sweep(write_config(tmp_path, agent("a"), seeds=3, scenarios=scen), tmp_path / "o", workers=0)
+    rows = ResultStore(tmp_path / "o").rows()
+    by = {(r.scenario, r.seed): (r.start, r.goals) for r in rows}
+    for seed in range(3):
+        assert by[("medium", seed)] == by[("medium, coarse map, noisy GNSS", seed)]
+    assert by[("medium", 0)] != by[("medium", 1)]
