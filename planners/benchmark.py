@@ -178,14 +178,14 @@ def _one_run(db: BenchmarkDB, exp: int, pid: int, pair: int, planner: Any, plan_
         values.update({"correct solution": math.isfinite(m.cost), "solution length": m.length,
                        "solution smoothness": m.smoothness, "solution clearance": m.clearance,
                        "solution segments": len(route.waypoints) - 1, "true cost": m.cost,
-                       "cost ratio": m.cost / optimum.cost})
+                       "cost ratio": m.cost / optimum.cost, "mean cost": m.mean_cost, "max cost": m.max_cost})
     else:
         values["correct solution"] = False
     db.add_run(exp, pid, values, route.waypoints)
 
 
 SUMMARY_COLUMNS = ["map", "planner", "runs", "success", "time_s", "cost_ratio_median", "cost_ratio_mean",
-                   "length_m", "smoothness", "clearance_m"]
+                   "length_m", "smoothness", "clearance_m", "mean_cost", "max_cost"]
 
 
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -206,7 +206,8 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         out.append({"map": source, "planner": planner, "runs": len(rs), "success": len(ok) / len(rs),
                     "time_s": mean("time", rs), "cost_ratio_median": float(np.median(ratios)) if ratios else math.nan,
                     "cost_ratio_mean": mean("cost_ratio"), "length_m": mean("solution_length"),
-                    "smoothness": mean("solution_smoothness"), "clearance_m": mean("solution_clearance")})
+                    "smoothness": mean("solution_smoothness"), "clearance_m": mean("solution_clearance"),
+                    "mean_cost": mean("mean_cost"), "max_cost": mean("max_cost")})
     return out
 
 
@@ -218,13 +219,16 @@ def write_tables(out: Path, db: BenchmarkDB, sources: list[str]) -> Path:
         writer.writeheader()
         writer.writerows(summary)
     fmt = {"success": "{:.0%}", "time_s": "{:.3f}", "cost_ratio_median": "{:.3f}", "cost_ratio_mean": "{:.3f}",
-           "length_m": "{:.1f}", "smoothness": "{:.4f}", "clearance_m": "{:.2f}"}
+           "length_m": "{:.1f}", "smoothness": "{:.4f}", "clearance_m": "{:.2f}", "mean_cost": "{:.3f}",
+           "max_cost": "{:.3f}"}
     lines = ["# Planner benchmark", "",
              f"Planning maps: {', '.join(sources)}." + ("" if "gbpm" in sources else
                                                          " Ground-truth map only: no GBPM checkpoint was given (--gbpm)."),
              "Every route is scored on the ground-truth cost map; cost ratio = route cost / exact 8-connected grid "
              "optimum there (a continuous route can go below 1, down to ~0.92). Success = an exact solution that is "
-             "valid on the true map. time = planning time (s) without simplification. "
+             "valid on the true map. time = planning time (s) without simplification. Means are over successful "
+             "runs; smoothness is OMPL's (squared turning angle per metre, 0 = straight); clearance = min distance "
+             "to a lethal cell (m); mean/max cost per metre along the route (Nav2's planner benchmark reports both). "
              f"Generated {time.strftime('%Y-%m-%d %H:%M')}; open results.db in Planner Arena.", "",
              "| " + " | ".join(SUMMARY_COLUMNS) + " |", "|" + "---|" * len(SUMMARY_COLUMNS)]
     for row in summary:

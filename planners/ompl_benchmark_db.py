@@ -35,7 +35,8 @@ RUN_PROPERTIES: list[tuple[str, str]] = [
     ("solution smoothness", "REAL"), ("solution clearance", "REAL"), ("solution segments", "INTEGER"),
     ("simplification time", "REAL"), ("graph states", "INTEGER"), ("best cost", "REAL"),
     # hybridnav: the route scored on the TRUE cost map, against the exact grid optimum there
-    ("true cost", "REAL"), ("optimal cost", "REAL"), ("cost ratio", "REAL"), ("pair", "INTEGER"),
+    ("true cost", "REAL"), ("optimal cost", "REAL"), ("cost ratio", "REAL"), ("mean cost", "REAL"),
+    ("max cost", "REAL"), ("pair", "INTEGER"),
     ("start x", "REAL"), ("start y", "REAL"), ("goal x", "REAL"), ("goal y", "REAL"),
 ]
 

@@ -7,7 +7,8 @@
   pairs of lengths a, b meeting at interior angle θ, i.e. squared turning angle per metre (0 = straight);
 - clearance: the smallest distance (m) from any cell the route crosses to the nearest lethal cell
   centre (a distance transform; OMPL reports the validity checker's clearance, which is the same
-  idea but planner-specific). inf on a map without lethal cells.
+  idea but planner-specific). inf on a map without lethal cells;
+- mean and max cost per metre along the route (Nav2's planner benchmark reports both).
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ class RouteMetrics:
     length: float
     smoothness: float
     clearance: float
+    mean_cost: float  # cost / length
+    max_cost: float  # costliest cell the route crosses (sampled at resolution / 2)
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -49,17 +52,14 @@ def smoothness(waypoints: np.ndarray) -> float:
     return float((k * k).sum())
 
 
-def route_clearance(waypoints: np.ndarray, distance: RasterMap, samples_per_cell: float = 2.0) -> float:
-    """Min of the lethal-distance map along the route, sampled at ≤ resolution/`samples_per_cell`."""
+def densify(waypoints: np.ndarray, step: float) -> np.ndarray:
+    """The polyline's vertices plus points every ≤ `step` metres along each segment."""
     p = np.asarray(waypoints, dtype=np.float64).reshape(-1, 2)
-    if len(p) == 0:
-        return math.nan
     pts = [p[:1]]
-    step = distance.resolution / samples_per_cell
     for a, b in zip(p[:-1], p[1:]):
         k = max(1, math.ceil(float(np.linalg.norm(b - a)) / step))
         pts.append(a + (b - a) * (np.arange(1, k + 1) / k)[:, None])
-    return float(np.min(distance.sample(np.concatenate(pts), outside=0.0)))
+    return np.concatenate(pts)
 
 
 class RouteEvaluator:
@@ -74,4 +74,10 @@ class RouteEvaluator:
 
     def __call__(self, waypoints: np.ndarray) -> RouteMetrics:
         w = np.asarray(waypoints, dtype=np.float64).reshape(-1, 2)
-        return RouteMetrics(self.cost(w), path_length(w), smoothness(w), route_clearance(w, self.distance))
+        if len(w) == 0:
+            return RouteMetrics(math.nan, 0.0, 0.0, math.nan, math.nan, math.nan)
+        pts = densify(w, self.distance.resolution / 2)
+        cost, length = self.cost(w), path_length(w)
+        return RouteMetrics(cost, length, smoothness(w), float(np.min(self.distance.sample(pts, outside=0.0))),
+                            cost / length if length > 0 else math.nan,
+                            float(np.max(self.field.map.sample(pts, outside=np.inf))))

@@ -100,9 +100,13 @@ def test_route_metrics():
     assert m.cost == pytest.approx(10.0) and m.length == pytest.approx(10.0)
     assert m.smoothness == pytest.approx((2 * (math.pi / 2) / 10) ** 2)  # one right angle over a + b = 10 m
     assert math.isinf(m.clearance)  # no lethal cells
+    assert m.mean_cost == pytest.approx(1.0) and m.max_cost == 1.0
     assert smoothness(np.array([[0, 0], [1, 0], [2, 0]])) == 0.0
     data = np.ones((10, 10))
     data[0, 9] = np.inf
     ev = RouteEvaluator(_raster(data))
     assert ev(np.array([[0.5, 9.5], [6.5, 9.5]])).clearance == pytest.approx(3.0)  # cell centre 6.5 → 9.5
     assert math.isinf(ev.cost(np.array([[0.5, 9.5], [9.5, 9.5]])))
+    data[4, 2] = 5.0  # one costly cell on the route below (row 4 = y in (5, 6])
+    m = RouteEvaluator(_raster(data))(np.array([[0.5, 5.5], [4.5, 5.5]]))
+    assert m.max_cost == 5.0 and m.mean_cost == pytest.approx((3 + 5) / 4)
