@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from hybridnav.data.gbpm_tiles import coverage_mask
-from hybridnav.models.gbpm import GBPM, tiled_predict
+from hybridnav.models.gbpm import GBPM, GBPMGlobalModel, tiled_predict
 from hybridnav.types import RasterMap
 
 
@@ -76,12 +76,24 @@ def main() -> None:
     with torch.inference_mode():
         t_whole = seconds(whole, args.repeats)
         t_tiled = seconds(lambda: tiled_predict(fn, img, args.tile, args.overlap), args.repeats)
-        diff = float(np.abs(whole() - tiled_predict(fn, img, args.tile, args.overlap)).mean())
+        ref = tiled_predict(fn, img, args.tile, args.overlap)
+        diff = float(np.abs(whole() - ref).mean())
+    fast = GBPMGlobalModel.from_module(model, args.tile, args.overlap, device="cpu", bf16=True)
+    overhead = RasterMap((img * 255).astype(np.uint8), 0.25, 0.0, args.size * 0.25)
+
+    def bf16() -> np.ndarray:
+        fast._cache = None  # time the inference, not the per-world cache
+        return fast.predict(overhead).data
+
+    t_bf16 = seconds(bf16, args.repeats)
+    diff16 = float(np.abs(bf16() - ref).max())
     print(f"GBPM base_width={args.base_width} depth={args.depth}, {args.size}x{args.size} map, "
           f"{args.threads} threads")
     print(f"  whole-map forward   {t_whole:7.2f} s  (reference)")
     print(f"  tiled {args.tile}/{args.overlap}       {t_tiled:7.2f} s  ratio {t_tiled / t_whole:.2f}x, "
           f"mean |tiled - whole| {diff:.2e}")
+    print(f"  tiled, bf16 + channels_last {t_bf16:7.2f} s  ratio {t_bf16 / t_whole:.2f}x, "
+          f"max |bf16 - fp32| {diff16:.2e} (the gbpm global model with bf16=true)")
 
     grid = RasterMap(np.zeros((args.size, args.size)), 0.25, 0.0, args.size * 0.25)
     rng = np.random.default_rng(1)

@@ -200,6 +200,9 @@ def test_global_model_keeps_grid_and_validates(tmp_path):
     assert gm.predict(overhead) is prob  # same world, same map: cached
     with pytest.raises(ValueError):
         prob.data[0, 0] = 0.5  # the cached map cannot be corrupted by a caller
+    fast = GBPMGlobalModel.from_module(GBPM(**model.config()), tile=32, overlap=8, device="cpu", bf16=True)
+    fast.model.load_state_dict(model.state_dict())
+    assert np.abs(fast.predict(overhead).data - prob.data).max() < 0.02  # bf16 autocast: close to fp32
     with pytest.raises(HybridnavError, match="RGB"):
         gm.predict(RasterMap(np.zeros((40, 50, 4), np.uint8), 0.25, 0, 0))
     with pytest.raises(HybridnavError, match="finite"):

@@ -51,7 +51,7 @@ def run_predict(args: argparse.Namespace) -> int:
         raise HybridnavError(f"--checkpoint {args.checkpoint}: no such directory; train one with "
                              f"`hybridnav train gbpm --data DIR --out {args.checkpoint}` or pass --checkpoint DIR")
     model = GBPMGlobalModel(checkpoint=args.checkpoint, tile=args.tile, overlap=args.overlap, device=args.device,
-                            batch_size=args.batch_size)
+                            batch_size=args.batch_size, bf16=args.bf16)
     prob = model.predict(overhead, progress_desc="gbpm tiles")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -81,4 +81,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     pr.add_argument("--overlap", type=int, default=64, help="overlap between tiles in pixels, blended")
     pr.add_argument("--batch-size", type=int, default=4, help="tiles per forward pass")
     pr.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    pr.add_argument("--bf16", action="store_true", help="bf16 autocast + channels_last (faster on CPUs with AMX)")
     pr.set_defaults(func=run_predict)

@@ -224,10 +224,12 @@ class GBPMGlobalModel(GlobalModel):
     """The `gbpm` global model: a trained GBPM checkpoint run tile by tile over the overhead map.
 
     Episodes in one world share the overhead map, so the last prediction is cached by content.
+    bf16 runs the U-Net under bf16 autocast in channels_last (about 2x faster on this CPU's
+    AMX, probabilities within ~1e-3 of fp32; benchmarks/bench_gbpm.py).
     """
 
     def __init__(self, checkpoint: str = "", tile: int = 256, overlap: int = 64, device: str = "auto",
-                 batch_size: int = 4) -> None:
+                 batch_size: int = 4, bf16: bool = False) -> None:
         if not checkpoint:
             raise HybridnavError("global_model 'gbpm': key 'checkpoint' is empty; set it to the directory written by "
                                  "`hybridnav train gbpm --data DIR --out DIR`")
@@ -235,23 +237,25 @@ class GBPMGlobalModel(GlobalModel):
         if not isinstance(model, GBPM):
             raise HybridnavError(f"{checkpoint}: holds a {type(model).__name__}, not a GBPM; "
                                  "point key 'checkpoint' at a `hybridnav train gbpm` output directory")
-        self._setup(model, tile, overlap, device, batch_size)
+        self._setup(model, tile, overlap, device, batch_size, bf16)
 
     @classmethod
     def from_module(cls, model: GBPM, tile: int = 256, overlap: int = 64, device: str = "auto",
-                    batch_size: int = 4) -> GBPMGlobalModel:
+                    batch_size: int = 4, bf16: bool = False) -> GBPMGlobalModel:
         """Wrap an in-memory GBPM (just trained, or in tests) without a checkpoint round trip."""
         self = cls.__new__(cls)
-        self._setup(model, tile, overlap, device, batch_size)
+        self._setup(model, tile, overlap, device, batch_size, bf16)
         return self
 
-    def _setup(self, model: GBPM, tile: int, overlap: int, device: str, batch_size: int) -> None:
+    def _setup(self, model: GBPM, tile: int, overlap: int, device: str, batch_size: int, bf16: bool) -> None:
         check_tiling(tile, overlap, model.multiple, "global_model 'gbpm'")
         if batch_size < 1:
             raise HybridnavError(f"global_model 'gbpm': key 'batch_size' must be ≥ 1, got {batch_size}")
         self.device = resolve_device(device)
         self.model = model.to(self.device).eval()
-        self.tile, self.overlap, self.batch_size = tile, overlap, batch_size
+        if bf16:
+            self.model.to(memory_format=torch.channels_last)
+        self.tile, self.overlap, self.batch_size, self.bf16 = tile, overlap, batch_size, bf16
         self._cache: tuple[str, RasterMap] | None = None
 
     def _key(self, overhead: RasterMap) -> str:
@@ -260,14 +264,21 @@ class GBPMGlobalModel(GlobalModel):
                             overhead.y_max, overhead.georef)).encode())
         return digest.hexdigest()
 
+    def _forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.bf16:
+            return torch.sigmoid(self.model(x))
+        with torch.autocast(self.device.type, dtype=torch.bfloat16):
+            logits = self.model(x.contiguous(memory_format=torch.channels_last))
+        return torch.sigmoid(logits.float())
+
     def predict(self, overhead: RasterMap, progress_desc: str | None = None) -> RasterMap:
         key = self._key(overhead)
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
         image = overhead_to_float(overhead, "global_model 'gbpm'")
         with torch.inference_mode():
-            prob = tiled_predict(lambda x: torch.sigmoid(self.model(x)), image, self.tile, self.overlap,
-                                 self.batch_size, self.device, progress_desc)
+            prob = tiled_predict(self._forward, image, self.tile, self.overlap, self.batch_size, self.device,
+                                 progress_desc)
         data = np.clip(prob, 0.0, 1.0).astype(np.float32)
         data.flags.writeable = False  # shared with the cache: a caller editing it would poison later episodes
         result = overhead.with_data(data)
