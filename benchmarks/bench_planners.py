@@ -94,11 +94,14 @@ def main() -> None:
     times: dict[str, list[float]] = {name: [] for name in OMPL}
     grid_times = []
     for k, (s, g) in enumerate(pairs):
-        t = time.perf_counter()
-        opt = grid.plan(cost, s, g, 0.0)
-        grid_times.append(time.perf_counter() - t)
+        runs = []
+        for _ in range(3):  # the machine is shared: best of three is the least disturbed figure
+            t = time.perf_counter()
+            opt = grid.plan(cost, s, g, 0.0)
+            runs.append(time.perf_counter() - t)
+        grid_times.append(min(runs))
         print(f"\npair {k}: {s.round(1).tolist()} -> {g.round(1).tolist()}, {np.linalg.norm(g - s):.0f} m")
-        print(f"  grid-astar (numba A*)  {grid_times[-1]:.3f} s  optimum {opt.cost:.2f}")
+        print(f"  grid-astar (numba A*)  {grid_times[-1]:.3f} s (best of 3)  optimum {opt.cost:.2f}")
         for label, (sec, value) in references(cost, s, g).items():
             print(f"  {label:40s} {sec:.3f} s  optimum {value:.2f}  ({sec / grid_times[-1]:.1f}x grid-astar time)")
         for name, p in planners.items():

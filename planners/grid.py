@@ -26,6 +26,7 @@ from hybridnav.interfaces import GlobalPlanner
 from hybridnav.types import RasterMap, Route
 from planners.costmap import CostField
 
+CLOSED = -2
 _DR = np.array([-1, 1, 0, 0, -1, -1, 1, 1], dtype=np.int64)
 _DC = np.array([0, 0, -1, 1, -1, 1, -1, 1], dtype=np.int64)
 
@@ -38,11 +39,10 @@ def _astar(cost: np.ndarray, res: float, extra: float, start: int, goal: int, h_
     n = h * w
     flat = cost.ravel()
     g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int64)
-    closed = np.zeros(n, dtype=np.bool_)
+    parent = np.full(n, -1, dtype=np.int32)
     heap_key = np.empty(n, dtype=np.float64)
-    heap_node = np.empty(n, dtype=np.int64)
-    pos = np.full(n, -1, dtype=np.int64)
+    heap_node = np.empty(n, dtype=np.int32)
+    pos = np.full(n, -1, dtype=np.int32)  # heap slot while queued; -1 before, CLOSED once expanded
     size = 0
     gr, gc = goal // w, goal % w
     diag = math.sqrt(2.0)
@@ -54,7 +54,7 @@ def _astar(cost: np.ndarray, res: float, extra: float, start: int, goal: int, h_
     size = 1
     while size > 0:
         u = heap_node[0]
-        pos[u] = -1
+        pos[u] = CLOSED
         size -= 1
         if size > 0:  # move the last item to the root and sift down
             key, node = heap_key[size], heap_node[size]
@@ -74,7 +74,6 @@ def _astar(cost: np.ndarray, res: float, extra: float, start: int, goal: int, h_
             pos[node] = i
         if u == goal:
             return g[u], parent
-        closed[u] = True
         ur, uc = u // w, u % w
         cu = flat[u]
         for k in range(8):
@@ -83,7 +82,7 @@ def _astar(cost: np.ndarray, res: float, extra: float, start: int, goal: int, h_
                 continue
             v = vr * w + vc
             cv = flat[v]
-            if closed[v] or not math.isfinite(cv):
+            if pos[v] == CLOSED or not math.isfinite(cv):
                 continue
             if k >= 4:
                 if not allow_corner_cutting and (not math.isfinite(flat[ur * w + vc]) or not math.isfinite(flat[vr * w + uc])):
