@@ -247,7 +247,7 @@ class LBPM(nn.Module, LocalModel):
 
     @staticmethod
     def _digest(frame: torch.Tensor) -> str:
-        return hashlib.blake2b(frame.detach().cpu().contiguous().numpy().tobytes(), digest_size=16).hexdigest()
+        return hashlib.blake2b(frame.detach().cpu().contiguous().numpy(), digest_size=16).hexdigest()  # no copy
 
     @torch.no_grad()
     def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
