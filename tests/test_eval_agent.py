@@ -111,3 +111,15 @@ def test_point_to_polyline() -> None:
     assert point_to_polyline(np.array([5.0, 2.0]), line) == pytest.approx(2.0)
     assert point_to_polyline(np.array([12.0, 5.0]), line) == pytest.approx(2.0)
     assert point_to_polyline(np.array([-3.0, -4.0]), line) == pytest.approx(5.0)
+
+
+def test_agent_loads_a_trained_checkpoint(tmp_path) -> None:
+    from hybridnav.train.checkpoint import save_checkpoint
+
+    torch.manual_seed(123)
+    trained = fakes.FakeFan(context_size=3)
+    save_checkpoint(tmp_path / "ckpt", trained, "fake-fan")
+    agent = Agent(AgentSpec("a", ComponentSpec("local_model", "fake-fan"), ComponentSpec("selector", "fake-toward-goal"),
+                            ComponentSpec("tracker", "fake-pursuit"), checkpoint=str(tmp_path / "ckpt")))
+    assert not agent.random_init and agent.context_size == 3
+    assert torch.equal(agent.local.mix.weight, trained.mix.weight)
