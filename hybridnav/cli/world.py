@@ -28,6 +28,7 @@ def _write(path: Path, image_bgr: np.ndarray) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hybridnav.data.gbpm_tiles import write_raster_png
     from hybridnav.sim.world import MujocoOutdoorWorld
 
     out = Path(args.out)
@@ -49,12 +50,14 @@ def run(args: argparse.Namespace) -> int:
         "depth": out / "depth.png",
         "depth_npy": out / "depth.npy",
         "overhead": out / "overhead.png",
+        "overhead_grid": out / "overhead.json",
         "cost_grid": out / "cost_grid.png",
     }
     _write(paths["front_rgb"], cv2.cvtColor(obs.rgb, cv2.COLOR_RGB2BGR))
     _write(paths["depth"], depth_to_color(obs.depth))
     np.save(paths["depth_npy"], obs.depth)
-    _write(paths["overhead"], cv2.cvtColor(overhead.data, cv2.COLOR_RGB2BGR))
+    # The JSON sidecar places the map in the world, so `hybridnav gbpm predict overhead.png` needs no grid flags.
+    write_raster_png(paths["overhead"], overhead, {"world_seed": args.seed, "size_m": args.size})
     _write(paths["cost_grid"], cv2.applyColorMap((255 * cost.data).astype(np.uint8), cv2.COLORMAP_INFERNO))
     x, y, yaw = info["true_pose"]
     print(f"world seed {args.seed}: {args.size:g} m, robot at ({x:.1f}, {y:.1f}) yaw {np.degrees(yaw):.0f} deg "
