@@ -92,9 +92,6 @@ class Agent:
     """Built once per worker and agent, reset per episode (weights are independent of the episode)."""
 
     def __init__(self, spec: AgentSpec) -> None:
-        if spec.global_planner is not None and spec.global_model is None:
-            raise HybridnavError(f"agent '{spec.name}': global_planner needs a global_model (its cost map "
-                                 "comes from the predicted probability map); add [agents.global_model]")
         self.spec = spec
         self.local = build_local_model(spec)
         self.context_size = int(getattr(self.local, "context_size", 0))

@@ -75,6 +75,11 @@ class AgentSpec:
     robot_radius_m: float = 0.3  # lethal inflation of the planner's cost map
     goal_image: bool = False  # give the local model the camera view at each goal (GNM needs one)
 
+    def __post_init__(self) -> None:
+        if self.global_planner is not None and self.global_model is None:
+            raise HybridnavError(f"agent '{self.name}': global_planner needs a global_model (its cost map comes "
+                                 "from the predicted probability map); add a global_model")
+
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"name": self.name}
         for key in ("local_model", "global_model", "global_planner", "selector", "tracker"):
@@ -246,7 +251,10 @@ def _agent(table: Any, where: str) -> AgentSpec:
         value = local if key == "local_model" else table.get(key)
         specs[key] = parse_component(key, value, f"{where}.{key}") if value is not None else None
     rest = {k: table[k] for k in AGENT_FIELDS if k in table and k not in specs and k != "name"}
-    return AgentSpec(name=table["name"], checkpoint=checkpoint, **specs, **rest)  # type: ignore[arg-type]
+    try:
+        return AgentSpec(name=table["name"], checkpoint=checkpoint, **specs, **rest)  # type: ignore[arg-type]
+    except HybridnavError as exc:
+        raise HybridnavError(f"{where}: {exc}") from exc
 
 
 def _scenario(table: Any, where: str, world: ComponentSpec) -> ScenarioSpec:

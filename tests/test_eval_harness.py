@@ -101,6 +101,9 @@ def test_metrics_on_hand_made_trajectory() -> None:
     (lambda s: s.replace("size_m = 40", "size_m = 40\nbogus = 1"), "bogus"),
     (lambda s: s.replace('difficulty = "easy"', 'difficulty = "extreme"'), "difficulty"),
     (lambda s: s.replace("time_limit_s = 12", 'time_limit_s = 12\nworld = { gnss_noise = 1.0 }'), "gnss_noise"),
+    (lambda s: s.replace('{ name = "fake-fan" }', '{ name = "fake-fan", checkpoint = "c", horizon = 3 }'), "horizon"),
+    (lambda s: s.replace('tracker = "fake-pursuit"', 'tracker = "fake-pursuit"\nglobal_planner = "fake-grid"'),
+     "global_model"),
 ])
 def test_config_errors_name_file_and_key(tmp_path: Path, mutate, message: str) -> None:
     path = write_config(tmp_path, agent("a"))
