@@ -130,7 +130,9 @@ def run_benchmark(cfg: BenchmarkConfig) -> Path:
             for source in sources:
                 plan_map = truth_cost if source == "ground-truth" else cfg.transform(gbpm.predict(maps.overhead), "GBPM map")
                 exp = db.experiment(f"{maps.name}-{source}", cfg.time_budget, cfg.pairs, world_seed,
-                                    setup=f"{cfg.source} world seed {world_seed}, planning map {source}, scored on the "
+                                    setup=f"{cfg.source} world seed {world_seed} ({cfg.world_size_m} m), pairs >= "
+                                          f"{cfg.min_distance_m} m apart, planning map {source}"
+                                          f"{f' ({cfg.gbpm})' if source == 'gbpm' else ''}, scored on the "
                                           f"ground-truth cost; cost transform {cfg.transform}",
                                     properties={"world seed": world_seed, "map source": source,
                                                 "map cells": int(truth_cost.data.size)})
