@@ -124,7 +124,11 @@ def _compress(cells: np.ndarray) -> np.ndarray:
 
 
 class GridAStarPlanner(GlobalPlanner):
-    """Exact grid optimum; `time_budget` is ignored (the search always finishes, ~0.1 s at 1000×1000)."""
+    """Exact grid optimum; `time_budget` is ignored (the search always finishes, ~0.1 s at 1000×1000).
+
+    Waypoints are the cell centres from the start's cell to the goal's cell (straight runs merged), so
+    `Route.cost` is exactly the integral along them.
+    """
 
     def __init__(self, length_weight: float = 0.0, allow_corner_cutting: bool = False) -> None:
         if not (length_weight >= 0 and math.isfinite(length_weight)):
