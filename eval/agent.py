@@ -6,6 +6,11 @@ training data's spacing (RECON's 4 Hz), whatever the decision rate, so the model
 trained on. The GNSS goal becomes a world-frame goal through the robot's own GNSS fixes: the
 average offset between GNSS and odometry, so GNSS noise gives a noisy goal estimate that improves
 over the episode, as it would on a robot.
+
+The tracker runs at most once per world step (control_hz above 1/dt needs a world with a smaller dt).
+Route navigation hands the agent several GNSS waypoints: it moves to the next one once its own
+estimate is within the waypoint radius, and the planner replans for each new target, when the
+robot strays more than replan_distance_m from its route, or (while no route exists) every 2 s.
 """
 
 from __future__ import annotations
