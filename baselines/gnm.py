@@ -27,7 +27,7 @@ from torch import nn
 from hybridnav.data.batch import gather
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LocalModel
-from hybridnav.models.mobilenet import MobileNetEncoder, check_frames, init_weights, propose_frames
+from hybridnav.models.mobilenet import MobileNetEncoder, check_frames, propose_frames
 from hybridnav.types import Candidates
 
 
@@ -74,9 +74,7 @@ class GNM(nn.Module, LocalModel):
         self.trunk = nn.Sequential(nn.Linear(obs_encoding_size + goal_encoding_size, 256), nn.ReLU(),
                                    nn.Linear(256, 32), nn.ReLU())
         self.distance_head = nn.Linear(32, 1)
-        self.action_head = nn.Linear(32, horizon * 4)
-        init_weights(nn.ModuleList([self.compress_obs, self.compress_goal, self.trunk,
-                                    self.distance_head, self.action_head]))
+        self.action_head = nn.Linear(32, horizon * 4)  # the MLP keeps PyTorch's default init, as published
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)

@@ -29,7 +29,7 @@ from torch import nn
 from baselines.gnm import actions_from_raw, masked_mse, waypoint_targets
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LocalModel
-from hybridnav.models.mobilenet import MobileNetEncoder, check_frames, init_weights, propose_frames
+from hybridnav.models.mobilenet import MobileNetEncoder, check_frames, propose_frames
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
 from hybridnav.types import Candidates
 
@@ -61,9 +61,7 @@ class ViKiNG(nn.Module, LocalModel):
                                      nn.Linear(hidden_size, hidden_size), nn.ReLU())
         self.distance_head = nn.Linear(hidden_size, 1)
         self.action_head = nn.Linear(hidden_size, horizon * 4)
-        self.offset_head = nn.Linear(hidden_size, 2)
-        init_weights(nn.ModuleList([self.compress_obs, self.compress_goal, self.decoder, self.distance_head,
-                                    self.action_head, self.offset_head]))
+        self.offset_head = nn.Linear(hidden_size, 2)  # MLP layers keep PyTorch's default init, like GNM's
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)

@@ -80,7 +80,7 @@ class MobileNetEncoder(nn.Module):
 
 
 def init_weights(module: nn.Module) -> None:
-    """MobileNetV2's init (Kaiming fan-out convs, small-normal linears), applied to a whole model."""
+    """MobileNetV2's init: Kaiming fan-out convolutions, unit BatchNorm."""
     for m in module.modules():
         if isinstance(m, nn.Conv2d):
             nn.init.kaiming_normal_(m.weight, mode="fan_out")
@@ -88,9 +88,6 @@ def init_weights(module: nn.Module) -> None:
                 nn.init.zeros_(m.bias)
         elif isinstance(m, nn.BatchNorm2d):
             nn.init.ones_(m.weight)
-            nn.init.zeros_(m.bias)
-        elif isinstance(m, nn.Linear):
-            nn.init.normal_(m.weight, 0.0, 0.01)
             nn.init.zeros_(m.bias)
 
 
