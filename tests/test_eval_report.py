@@ -82,3 +82,10 @@ def test_report_tables_numbers_and_plots(tmp_path: Path) -> None:
 def test_report_on_missing_store_is_one_line_error(tmp_path: Path) -> None:
     with pytest.raises(HybridnavError, match="no result store"):
         write_report(tmp_path / "nothing", tmp_path / "rep")
+
+
+def test_corrupt_store_is_one_line_error(tmp_path: Path) -> None:
+    (tmp_path / "results.sqlite").write_bytes(b"this is not a database" * 100)
+    with pytest.raises(HybridnavError, match="not a readable result store") as err:
+        write_report(tmp_path, tmp_path / "rep")
+    assert "\n" not in str(err.value)
