@@ -13,9 +13,13 @@ import hashlib
 import json
 import math
 import os
+import signal
+import threading
 import time
 import traceback
 from collections import OrderedDict
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import cv2
@@ -174,30 +178,61 @@ def _overhead_thumbnail(world: World) -> dict[str, Any]:
             "resolution": overhead.resolution / scale}
 
 
+class EpisodeTimeout(Exception):
+    pass
+
+
+@contextmanager
+def wall_clock_limit(seconds: float) -> Iterator[None]:
+    """Raise EpisodeTimeout in this thread after `seconds` of wall-clock time, so a hung component
+    fails its episode instead of stalling the sweep. A no-op off the main thread (SIGALRM) or at 0."""
+    if seconds <= 0 or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum: int, frame: Any) -> None:
+        raise EpisodeTimeout(f"episode exceeded its wall-clock limit of {seconds:g} s "
+                             "([experiment] episode_timeout_s)")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def run_task(task: EpisodeTask) -> dict[str, Any]:
     """Run one episode; never raises (a failure is a result the sweep stores and reports)."""
     start = time.perf_counter()
     result: dict[str, Any] = {"pid": os.getpid(), "world_key": world_key(task)}
     try:
-        _prepare_process(task.plugins)
-        world, space = _world(task)
-        agent = _agent(task.agent)
-        plan = sample_episode(task.scenario, world, space, task.seed)
-        seed_everything(derive_seed("run", task.agent.name, task.scenario.name, task.seed))
-        recorder = None
-        if task.record_path:
-            from eval.recording import EpisodeRecorder
-
-            recorder = EpisodeRecorder(task.record_path, f"{task.agent.name} / {task.scenario.name} / {task.seed}")
-        metrics, traj = run_episode(world, agent, plan, task.scenario,
-                                    derive_seed("world", task.scenario.sampling_key(), task.seed), recorder)
-        metrics.update({"kind": task.scenario.kind, "difficulty": task.scenario.difficulty})
-        result.update(status="ok", metrics=metrics, trajectory=downsample(traj),
-                      goals=np.round(plan.goals, 3).tolist(), start=np.round(plan.start, 3).tolist())
-        if task.send_overhead:
-            result["overhead"] = _overhead_thumbnail(world)
+        with wall_clock_limit(task.wall_timeout_s):
+            _run_task(task, result)
     except Exception as exc:  # a crashing component must not stop the sweep: report it instead
         tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
         result.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback="".join(tb[-6:]))
     result["wall_s"] = time.perf_counter() - start
     return result
+
+
+def _run_task(task: EpisodeTask, result: dict[str, Any]) -> None:
+    """Build (or reuse) the world and agent, draw the episode, drive it; fills `result`."""
+    _prepare_process(task.plugins)
+    world, space = _world(task)
+    agent = _agent(task.agent)
+    plan = sample_episode(task.scenario, world, space, task.seed)
+    seed_everything(derive_seed("run", task.agent.name, task.scenario.name, task.seed))
+    recorder = None
+    if task.record_path:
+        from eval.recording import EpisodeRecorder
+
+        recorder = EpisodeRecorder(task.record_path, f"{task.agent.name} / {task.scenario.name} / {task.seed}")
+    metrics, traj = run_episode(world, agent, plan, task.scenario,
+                                derive_seed("world", task.scenario.sampling_key(), task.seed), recorder)
+    metrics.update({"kind": task.scenario.kind, "difficulty": task.scenario.difficulty})
+    result.update(status="ok", metrics=metrics, trajectory=downsample(traj),
+                  goals=np.round(plan.goals, 3).tolist(), start=np.round(plan.start, 3).tolist())
+    if task.send_overhead:
+        result["overhead"] = _overhead_thumbnail(world)

@@ -6,6 +6,7 @@
     worlds = 1                # distinct terrains; seed s runs in terrain s % worlds
     plugins = []              # modules (dotted names or .py paths) that register extra components
     reference_planner = "grid-astar"   # exact planner for goal reachability and SPL's d_start
+    episode_timeout_s = 1800  # wall-clock seconds before a hung episode is failed (0: never)
 
     [world]
     name = "mujoco-outdoor"
@@ -134,6 +135,7 @@ class EpisodeTask:
     plugins: tuple[str, ...] = ()
     record_path: str | None = None
     send_overhead: bool = False  # the store lacks this world's overhead map: send a thumbnail back
+    wall_timeout_s: float = 0.0  # a hung episode fails after this many wall-clock seconds (0: never)
 
     @property
     def key(self) -> tuple[str, str, int]:
@@ -159,6 +161,7 @@ class Experiment:
     agents: tuple[AgentSpec, ...]
     scenarios: tuple[ScenarioSpec, ...]
     reference_planner: ComponentSpec | None
+    episode_timeout_s: float = 1800.0
 
     def world_for(self, scenario: ScenarioSpec, seed: int) -> ComponentSpec:
         params = {**self.world.params, **scenario.world}
@@ -177,7 +180,8 @@ class Experiment:
                     if record_dir is not None:
                         rec = str(Path(record_dir) / f"{_safe(agent.name)}__{_safe(scenario.name)}__{seed}.rrd")
                     out.append(EpisodeTask(agent, scenario, self.world_for(scenario, seed), seed,
-                                           self.reference_planner, self.plugins, rec))
+                                           self.reference_planner, self.plugins, rec,
+                                           wall_timeout_s=self.episode_timeout_s))
         world_order: dict[str, int] = {}
         for task in out:
             world_order.setdefault(json.dumps(task.world.to_dict(), sort_keys=True, default=str), len(world_order))
@@ -189,7 +193,7 @@ def _safe(name: str) -> str:
 
 
 EXPERIMENT_FIELDS = {"name": str, "seeds": int | list[int], "worlds": int, "plugins": list[str],
-                     "reference_planner": str | dict | None}
+                     "reference_planner": str | dict | None, "episode_timeout_s": float}
 AGENT_FIELDS = {"name": str, "local_model": str | dict, "global_model": str | dict, "global_planner": str | dict,
                 "selector": str | dict, "tracker": str | dict, "decision_hz": float, "control_hz": float,
                 "num_candidates": int, "context_spacing_s": float, "replan_distance_m": float,
@@ -327,5 +331,8 @@ def parse_experiment(doc: dict[str, Any], path: Path) -> Experiment:
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise HybridnavError(f"{path}: {label} names must be unique; repeated: {', '.join(sorted(dup))}")
+    timeout = head.get("episode_timeout_s", 1800.0)
+    if timeout < 0:
+        raise HybridnavError(f"{path}: [experiment] key 'episode_timeout_s' must be ≥ 0 (0 disables it)")
     return Experiment(head.get("name", path.stem), str(path), seeds, worlds, plugins, world, agents, scenarios,
-                      reference)
+                      reference, float(timeout))

@@ -341,3 +341,13 @@ world = { resolution = 0.4, gnss_noise_m = 2.0 }
     for seed in range(3):
         assert by[("medium", seed)] == by[("medium, coarse map, noisy GNSS", seed)]
     assert by[("medium", 0)] != by[("medium", 1)]
+
+
+def test_hung_episode_fails_on_wall_clock_limit(tmp_path: Path) -> None:
+    path = write_config(tmp_path, agent("hangs", delay_s=5.0) + agent("ok"), seeds=1, head="episode_timeout_s = 1")
+    start = time.perf_counter()
+    summary = run_sweep(path, tmp_path / "o", workers=0)
+    rows = {r.agent: r for r in ResultStore(tmp_path / "o").rows()}
+    assert rows["hangs"].status == "failed" and "wall-clock limit of 1 s" in rows["hangs"].error
+    assert rows["ok"].status == "ok" and summary["failed"] == 1
+    assert time.perf_counter() - start < 10
