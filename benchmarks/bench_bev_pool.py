@@ -5,6 +5,9 @@ C=64, 100×100 grid) and a 6-camera nuScenes-sized rig (704×256 input, stride 1
 bins of 0.5 m from 1 m, C=80, 200×200 grid at 0.5 m) to show how the gap scales with points.
 
     .venv/bin/python benchmarks/bench_bev_pool.py [--repeats 10] [--threads 2]
+
+On a CPU shared with other jobs, set OMP_WAIT_POLICY=PASSIVE: spinning OpenMP workers that lose
+their core stall every parallel region, and 2-thread timings then come out 10-30x too slow.
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ Three LBPM figures:
 GNM (baselines.gnm:GNM) is timed on the same frames when it is importable.
 
     .venv/bin/python benchmarks/bench_inference.py [--steps 30] [--threads 2] [--bf16]
+
+On a CPU shared with other jobs, set OMP_WAIT_POLICY=PASSIVE: spinning OpenMP workers that lose
+their core stall every parallel region, and 2-thread timings then come out 10-30x too slow.
 """
 
 from __future__ import annotations
