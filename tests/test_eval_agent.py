@@ -123,3 +123,15 @@ def test_agent_loads_a_trained_checkpoint(tmp_path) -> None:
                             ComponentSpec("tracker", "fake-pursuit"), checkpoint=str(tmp_path / "ckpt")))
     assert not agent.random_init and agent.context_size == 3
     assert torch.equal(agent.local.mix.weight, trained.mix.weight)
+
+
+@pytest.mark.parametrize("stop", [True, False])
+def test_collisions_counted_and_optionally_end_the_episode(stop: bool) -> None:
+    world = fakes.FakeWorld(obstacles=1)
+    cx, cy, r = world.circles[0]
+    goals = np.array([[cx + r + 3.0, cy]])
+    plan = EpisodePlan(np.array([cx - r - 1.5, cy, 0.0]), goals, world.georef.to_latlon(goals), 10.0, "test", 10.0)
+    metrics, traj = run_episode(world, Agent(spec(local="fake-fan")), plan,
+                                ScenarioSpec("s", time_limit_s=6.0, stop_on_collision=stop), 0)
+    assert metrics["collisions"] >= 1 and not metrics["success"]  # drove straight into the obstacle
+    assert (metrics["episode_time_s"] < 5.0) if stop else (metrics["episode_time_s"] == pytest.approx(6.0))
