@@ -36,9 +36,9 @@ def tiny(**overrides: Any) -> LBPM:
     return LBPM(**{**TINY, **overrides})
 
 
-def waypoints(samples: int, gen: torch.Generator) -> torch.Tensor:
+def waypoints(samples: int, gen: torch.Generator, horizon: int = 4) -> torch.Tensor:
     """Plausible labels: x, y accumulated from 0.25 m steps, unit (cos, sin) headings."""
-    heading = torch.cumsum(torch.randn(samples, 4, generator=gen) * 0.3, dim=1)
+    heading = torch.cumsum(torch.randn(samples, horizon, generator=gen) * 0.3, dim=1)
     xy = torch.cumsum(0.25 * torch.stack([heading.cos(), heading.sin()], dim=-1), dim=1)
     return torch.cat([xy, heading.cos()[..., None], heading.sin()[..., None]], dim=-1)
 
@@ -228,3 +228,20 @@ def test_b0_trunk_has_b0_shape() -> None:
     assert sum(len(stage) for stage in trunk.blocks) == 16
     feats = trunk.eval()(torch.rand(1, 3, 96, 128))
     assert [tuple(f.shape[1:]) for f in feats] == [(40, 12, 16), (112, 6, 8), (320, 3, 4)]
+
+
+def test_default_lbpm_runs_at_the_paper_size() -> None:
+    """The default config (B0 trunk, 128×96, context 5, 64 BEV channels) end to end, once."""
+    torch.manual_seed(0)
+    model = LBPM()
+    gen = torch.Generator().manual_seed(0)
+    frames = torch.rand(8, 3, 96, 128, generator=gen)
+    batch = {"frames": frames, "context_idx": torch.stack([torch.arange(0, 5), torch.arange(1, 6)]),
+             "current_idx": torch.tensor([5, 6]), "goal_idx": torch.tensor([7, 7]),
+             "distance": torch.tensor([4.0, 3.0]), "waypoints": waypoints(2, gen, horizon=5),
+             "gnss_offset": torch.zeros(2, 2), "action_mask": torch.ones(2), "negative": torch.zeros(2, dtype=torch.bool)}
+    loss, _ = model.loss(batch)
+    loss.backward()
+    assert torch.isfinite(loss)
+    cands = model.eval().propose(frames[:5], frames[5], frames[7], 8, seed=0)
+    assert cands.waypoints.shape == (8, 5, 4) and cands.extras["bev"].shape == (100, 100)
