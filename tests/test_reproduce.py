@@ -1,0 +1,46 @@
+"""`hybridnav reproduce`: checkpoint wiring (quick), and the whole quick pipeline (slow)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from eval.experiment import parse_experiment
+from hybridnav.cli.reproduce import PLANS, experiment_with_checkpoints
+
+
+@pytest.mark.parametrize("plan", sorted(PLANS))
+def test_every_learned_model_points_at_its_trained_checkpoint(plan, tmp_path):
+    doc = experiment_with_checkpoints(PLANS[plan].experiment, tmp_path)
+    seen = set()
+    for agent in doc["agents"]:
+        local = agent["local_model"]
+        assert local["checkpoint"] == str(tmp_path / local["name"])
+        seen.add(local["name"])
+        glob = agent.get("global_model")
+        if isinstance(glob, dict) and glob["name"] == "gbpm":
+            assert glob["checkpoint"] == str(tmp_path / "gbpm")
+            seen.add("gbpm")
+    assert {"viking", "gnm", "lbpm", "gbpm"} <= seen  # the paper's four agents are all there
+
+
+def test_quick_plan_experiment_validates_once_checkpoints_exist(tmp_path):
+    """The experiment is checked against the registry before anything runs (checkpoints are loaded later)."""
+    experiment = parse_experiment(experiment_with_checkpoints(PLANS["quick"].experiment, tmp_path), tmp_path / "x.toml")
+    assert {a.name for a in experiment.agents} == {"ViKiNG", "GNM", "LBPM", "LBPM+GBPM"}
+
+
+@pytest.mark.slow
+def test_reproduce_quick_end_to_end(tmp_path):
+    out = tmp_path / "quick"
+    subprocess.run([sys.executable, "-m", "hybridnav.cli.main", "reproduce", "--quick", "--out", str(out)],
+                   check=True, timeout=1800)
+    summary = json.loads((out / "reproduce.json").read_text())
+    assert Path(summary["table1"]).is_file() and Path(summary["report"]).is_file()
+    assert summary["closed_loop"]["failed"] == 0
+    # a second run resumes: every stage finds its work done
+    subprocess.run([sys.executable, "-m", "hybridnav.cli.main", "reproduce", "--quick", "--out", str(out)],
+                   check=True, timeout=600)
+    assert json.loads((out / "reproduce.json").read_text())["closed_loop"]["ran"] == 0
