@@ -21,6 +21,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+import torch
 
 from eval.experiment import AgentSpec
 from hybridnav.errors import HybridnavError
@@ -55,8 +56,6 @@ def point_to_polyline(p: np.ndarray, line: np.ndarray) -> float:
 
 def image_tensor(rgb: np.ndarray) -> Any:
     """(H, W, 3) uint8 camera frame → (3, 96, 128) float tensor in [0, 1], resized if the camera differs."""
-    import torch
-
     if rgb.shape[:2] != (MODEL_HEIGHT, MODEL_WIDTH):
         rgb = cv2.resize(rgb, (MODEL_WIDTH, MODEL_HEIGHT), interpolation=cv2.INTER_AREA)
     return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
@@ -69,7 +68,8 @@ def build_local_model(spec: AgentSpec) -> Any:
         model = load_model(spec.checkpoint)
     else:
         model = spec.local_model.build()
-    model.eval()
+    if isinstance(model, torch.nn.Module):
+        model.eval()
     return model
 
 
@@ -104,7 +104,8 @@ class Agent:
         self.planner = spec.global_planner.build() if spec.global_planner else None
         self.selector = spec.selector.build()
         self.tracker = spec.tracker.build()
-        self.random_init = spec.checkpoint is None
+        # Only a learned model without a checkpoint is "untrained"; a plugin with no weights is not.
+        self.random_init = spec.checkpoint is None and isinstance(self.local, torch.nn.Module)
 
     # ------------------------------------------------------------------ episode lifecycle
     def reset(self, world: World, goals_latlon: np.ndarray, obs: Observation, waypoint_radius: float = 2.0,
