@@ -161,25 +161,15 @@ class Truth(GlobalModel):
 
 @register("global_planner", "fake-grid")
 class Grid(GlobalPlanner):
-    """Exact geodesic on the grid (scikit-image's MCP), inf cells blocked."""
+    """The real grid optimum, with a switch to make it fail on purpose."""
 
     def __init__(self, fail: bool = False) -> None:
+        from planners.grid import GridAStarPlanner
+
         self.fail = fail
+        self.exact = GridAStarPlanner()
 
     def plan(self, cost: RasterMap, start: np.ndarray, goal: np.ndarray, time_budget: float) -> Route:
-        from skimage.graph import MCP_Geometric
-
         if self.fail:
             return Route.none("configured to fail")
-        data = np.where(np.isfinite(cost.data), cost.data, -1.0)
-        a = tuple(np.floor(cost.world_to_pixel(start)).astype(int))
-        b = tuple(np.floor(cost.world_to_pixel(goal)).astype(int))
-        if data[a] < 0 or data[b] < 0:
-            return Route.none("start or goal blocked")
-        mcp = MCP_Geometric(data, fully_connected=True)
-        costs, _ = mcp.find_costs([a], [b])
-        if not np.isfinite(costs[b]):
-            return Route.none("unreachable")
-        pts = cost.pixel_to_world(np.array(mcp.traceback(b)))
-        pts[0], pts[-1] = start, goal
-        return Route(pts, True, cost=float(costs[b]))
+        return self.exact.plan(cost, start, goal, time_budget)
