@@ -33,8 +33,9 @@ class Plan:
 
 
 PLANS = {
-    # Minutes on 2 CPU cores: checks that every stage works, not a result to report.
-    "quick": Plan(worlds=3, steps=160, trajectories_per_world=2, world_size_m=60, train_quick=True,
+    # Minutes on 2 CPU cores: checks that every stage works, not a result to report. Twelve
+    # recordings, so the 20% test split holds more than one and the intervals do not collapse.
+    "quick": Plan(worlds=4, steps=120, trajectories_per_world=3, world_size_m=60, train_quick=True,
                   experiment="reproduce-quick.toml"),
     # The paper's training settings (30 epochs, batch 32) on a RECON-sized share of generated data,
     # and the closed-loop sweep with many more trials than the paper's 5 per cell. Hours on a GPU.
