@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -19,13 +18,6 @@ from hybridnav.errors import HybridnavError
 from hybridnav.types import CameraModel
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread() -> Iterator[None]:
-    """On the shared 2-core CI box, two OpenMP threads stall at every barrier under load (10× slower)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 # 16×12 camera whose pixel (8, 6) centre (8.5, 6.5) is the principal point; 0.9 m up, level.

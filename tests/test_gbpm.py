@@ -19,14 +19,6 @@ from hybridnav.types import GeoReference, RasterMap
 GEO = GeoReference(37.9, -122.3)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """These nets are tiny: on a shared, loaded CPU, torch's worker threads only contend (a 2 s
-    training took a minute with 2 threads under load)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def _smooth_image(h, w, seed=0):

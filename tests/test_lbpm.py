@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,13 +16,6 @@ from hybridnav.models.lbpm import LBPM
 from hybridnav.registry import create
 from hybridnav.types import Candidates
 
-@pytest.fixture(autouse=True)
-def one_torch_thread() -> Iterator[None]:
-    """On the shared 2-core CI box, two OpenMP threads stall at every barrier under load (10× slower)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 W, H = 64, 48
