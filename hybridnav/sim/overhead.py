@@ -14,7 +14,7 @@ import numpy as np
 
 from hybridnav.sim.render import OffscreenRenderer
 from hybridnav.sim.scene import OVERHEAD_HEIGHT
-from hybridnav.sim.terrain import SPEED_FACTOR, Layout, rasterize_footprints
+from hybridnav.sim.terrain import Layout, rasterize_footprints
 from hybridnav.types import GeoReference, RasterMap
 
 MAX_ORTHO_VIEW_M = 170.0
