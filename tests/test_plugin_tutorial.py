@@ -54,6 +54,6 @@ def test_tutorial_plugin_registers_and_runs_in_a_sweep(tmp_path):
         rows = db.execute("select agent, status from episodes").fetchall()
     assert sorted(rows) == sorted([("arc-fan", "ok")] * 2 + [("arc-fan tight", "ok")] * 2)
     subprocess.run([*cli, "eval", "report", str(tmp_path / "out"), "--out", str(tmp_path / "report")],
-                            env=env, capture_output=True, text=True, check=True)
+                   env=env, capture_output=True, text=True, check=True)
     text = (tmp_path / "report" / "report.md").read_text()
     assert "arc-fan tight" in text and "Untrained" not in text
