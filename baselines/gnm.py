@@ -27,25 +27,9 @@ from torch import nn
 from hybridnav.data.batch import gather
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LocalModel
-from hybridnav.models.mobilenet import MobileNetEncoder, check_frames, propose_frames
+from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames, waypoint_targets
+from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.types import Candidates
-
-
-def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Mean squared error over samples with mask 1 (0 when none are masked in)."""
-    per_sample = (pred - target).pow(2).flatten(1).mean(dim=1)
-    return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
-
-
-def actions_from_raw(raw: torch.Tensor, horizon: int) -> torch.Tensor:
-    """(B, H·4) head output → (B, H, 4) waypoints: cumulative x, y; unit-length (cos, sin)."""
-    raw = raw.reshape(raw.shape[0], horizon, 4)
-    return torch.cat([torch.cumsum(raw[..., :2], dim=1), F.normalize(raw[..., 2:], dim=-1)], dim=-1)
-
-
-def waypoint_targets(waypoints: torch.Tensor, spacing: float) -> torch.Tensor:
-    """Metric (x, y, cos, sin) labels → x, y in units of the waypoint spacing (GNM's normalisation)."""
-    return torch.cat([waypoints[..., :2] / spacing, waypoints[..., 2:]], dim=-1)
 
 
 class GNM(nn.Module, LocalModel):

@@ -26,10 +26,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from baselines.gnm import actions_from_raw, masked_mse, waypoint_targets
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LocalModel
-from hybridnav.models.mobilenet import MobileNetEncoder, check_frames, propose_frames
+from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames, waypoint_targets
+from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
 from hybridnav.types import Candidates
 

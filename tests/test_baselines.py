@@ -37,15 +37,6 @@ def _batch(n: int = 8) -> dict[str, torch.Tensor]:
     return batch
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Two torch threads on a shared 2-core machine spin against each other (40x slower, measured)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.fixture(scope="module")
 def batch() -> dict[str, torch.Tensor]:
     return _batch()

@@ -14,19 +14,10 @@ from torch import nn
 from eval.offline import FarClosePairs, cluster_share, far_close_correct, parse_models, run_offline, within
 from hybridnav import registry
 from hybridnav.cli.main import main
-from hybridnav.data.recon import record_to_trajectories, write_recon
+from hybridnav.data.recon import write_recon
 from hybridnav.data.synthetic import drive, synthetic_record
 from hybridnav.train.checkpoint import save_checkpoint
 from hybridnav.train.local_data import CONTEXT_SIZE, LocalTrainingData, read_trajectories, split_trajectories
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Two torch threads on a shared 2-core machine spin against each other (40x slower, measured)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @registry.register("local_model", "label-oracle-test")

@@ -15,15 +15,6 @@ from hybridnav.train.checkpoint import load_model, resolve, save_checkpoint
 from hybridnav.train.trainer import batches_of, fit
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Two torch threads on a shared 2-core machine spin against each other (40x slower, measured)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @registry.register("local_model", "tiny-train-test")
 class TinyModel(nn.Module):
     """Dropout and a BatchNorm make resume depend on RNG reseeding and on buffers being saved."""

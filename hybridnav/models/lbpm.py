@@ -31,14 +31,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from baselines.gnm import actions_from_raw, masked_mse
 from hybridnav.bev.grid import BEVGrid, DepthBins, feature_camera
 from hybridnav.bev.lift import LiftHead, conv_bn_act, depth_loss
 from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LocalModel
 from hybridnav.models.efficientnet import EfficientNetTrunk
-from hybridnav.models.mobilenet import check_frames, propose_frames
+from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
 from hybridnav.sim.camera import FrontCameraSpec
 from hybridnav.types import CameraModel, Candidates

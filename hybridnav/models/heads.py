@@ -1,0 +1,68 @@
+"""Output heads and losses shared by every local model (LBPM, GNM, ViKiNG).
+
+They live here, not in one model, so the paper's model and its baselines decode and score
+waypoints identically: a difference in Table I then comes from the models, not the plumbing.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from hybridnav.errors import HybridnavError
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean squared error over samples with mask 1 (0 when none are masked in)."""
+    per_sample = (pred - target).pow(2).flatten(1).mean(dim=1)
+    return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+def actions_from_raw(raw: torch.Tensor, horizon: int) -> torch.Tensor:
+    """(B, H·4) head output → (B, H, 4) waypoints: cumulative x, y; unit-length (cos, sin)."""
+    raw = raw.reshape(raw.shape[0], horizon, 4)
+    return torch.cat([torch.cumsum(raw[..., :2], dim=1), F.normalize(raw[..., 2:], dim=-1)], dim=-1)
+
+
+def waypoint_targets(waypoints: torch.Tensor, spacing: float) -> torch.Tensor:
+    """Metric (x, y, cos, sin) labels → x, y in units of the waypoint spacing (GNM's normalisation)."""
+    return torch.cat([waypoints[..., :2] / spacing, waypoints[..., 2:]], dim=-1)
+
+
+def check_frames(frames: torch.Tensor, width: int, height: int, who: str) -> None:
+    """Fail with the fix when images are not (N, 3, height, width) float, e.g. unresized RECON frames."""
+    if frames.ndim != 4 or frames.shape[1] != 3 or tuple(frames.shape[2:]) != (height, width):
+        raise HybridnavError(
+            f"{who}: input frames have shape {tuple(frames.shape)}, expected (N, 3, {height}, {width}); read the "
+            f"dataset at image_width={width}, image_height={height} (RGB, channels first)")
+    if not frames.is_floating_point():
+        raise HybridnavError(f"{who}: input frames are {frames.dtype}, expected float in [0, 1]; divide uint8 by 255")
+
+
+def as_frames(images: Any, device: torch.device | str = "cpu") -> torch.Tensor:
+    """Images for propose(): a float (…, 3, H, W) tensor in [0, 1], or uint8 (…, H, W, 3) arrays as from
+    Observation.rgb, → float (…, 3, H, W) tensor on `device`."""
+    if isinstance(images, torch.Tensor):
+        if images.dtype == torch.uint8:
+            images = images.movedim(-1, -3).float() / 255.0
+        return images.to(device)
+    if isinstance(images, (list, tuple)):
+        images = np.stack([np.asarray(im) for im in images])
+    array = np.asarray(images)
+    if array.dtype == np.uint8:
+        return torch.from_numpy(np.ascontiguousarray(array)).movedim(-1, -3).float().div(255.0).to(device)
+    return torch.as_tensor(array, dtype=torch.float32, device=device)
+
+
+def propose_frames(images: Any, count: int, width: int, height: int, who: str,
+                   device: torch.device | str = "cpu") -> torch.Tensor:
+    """propose() input (one image or a stack, tensor or uint8 array) → checked (count, 3, H, W) tensor."""
+    frames = as_frames(images, device)
+    frames = frames.reshape(1, *frames.shape) if frames.ndim == 3 else frames
+    check_frames(frames, width, height, who)
+    if frames.shape[0] != count:
+        raise HybridnavError(f"{who}: got {frames.shape[0]} images, the model takes {count}")
+    return frames
