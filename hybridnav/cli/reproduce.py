@@ -28,18 +28,18 @@ class Plan:
     steps: int
     trajectories_per_world: int
     world_size_m: float
-    train_quick: bool
+    train_profile: str  # in hybridnav/train/profiles.py
     experiment: str  # file in eval/configs
 
 
 PLANS = {
     # Minutes on 2 CPU cores: checks that every stage works, not a result to report. Twelve
     # recordings, so the 20% test split holds more than one and the intervals do not collapse.
-    "quick": Plan(worlds=4, steps=120, trajectories_per_world=3, world_size_m=60, train_quick=True,
+    "quick": Plan(worlds=4, steps=120, trajectories_per_world=3, world_size_m=60, train_profile="small",
                   experiment="reproduce-quick.toml"),
     # The paper's training settings (30 epochs, batch 32) on a RECON-sized share of generated data,
     # and the closed-loop sweep with many more trials than the paper's 5 per cell. Hours on a GPU.
-    "paper": Plan(worlds=20, steps=600, trajectories_per_world=5, world_size_m=200, train_quick=False,
+    "paper": Plan(worlds=20, steps=600, trajectories_per_world=5, world_size_m=200, train_profile="paper",
                   experiment="paper.toml"),
 }
 
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
           "--world-param", f"size_m={plan.world_size_m}"])
     for model in (*LOCAL_MODELS, "gbpm"):
         _run(["train", model, "--data", str(data), "--out", str(out / model), "--seed", str(args.seed),
-              "--device", args.device, *(["--quick"] if plan.train_quick else [])])
+              "--device", args.device, "--profile", plan.train_profile])
     _run(["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
           "--device", args.device, "--models", *[f"{m}={out / m}" for m in LOCAL_MODELS]])
     label = out / plan.experiment

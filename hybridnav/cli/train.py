@@ -11,7 +11,7 @@ from typing import Any
 
 from hybridnav.errors import HybridnavError
 from hybridnav.seeding import seed_everything
-from hybridnav.train.profiles import Profile, get_profile
+from hybridnav.train.profiles import PROFILES, Profile, get_profile
 
 GLOBAL_NETWORKS = ("gbpm",)  # trained here, served by a global model wrapper (see checkpoint.NETWORKS)
 
@@ -28,7 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("model", help="lbpm, gnm, viking (or any registered local model), gbpm")
     p.add_argument("--data", required=True, help="dataset directory (generated, RECON .hdf5 or visualnav)")
     p.add_argument("--out", required=True, help="checkpoint directory (resumed if it holds a checkpoint)")
-    p.add_argument("--quick", action="store_true", help="CI-sized profile: tiny widths, few samples, 2 epochs")
+    p.add_argument("--quick", action="store_true", help="CI-sized profile: tiny widths, few samples, 2 epochs "
+                   "(same as --profile quick)")
+    p.add_argument("--profile", choices=sorted(PROFILES), default=None,
+                   help="training profile (default paper); see hybridnav/train/profiles.py")
     p.add_argument("--epochs", type=int, help="default: the profile's (paper: 30)")
     p.add_argument("--lr", type=float, help="Adam learning rate (paper: 5e-4)")
     p.add_argument("--batch-size", type=int, help="default: the profile's (paper: 32)")
@@ -70,7 +73,9 @@ def _main(args: argparse.Namespace) -> int:
         raise HybridnavError(f"unknown model '{args.model}' for `hybridnav train`; models: {', '.join(trainable())}")
     from hybridnav.train.trainer import fit
 
-    profile = get_profile("quick" if args.quick else "paper")
+    if args.quick and args.profile not in (None, "quick"):
+        raise HybridnavError(f"--quick and --profile {args.profile} disagree; give one of them")
+    profile = get_profile("quick" if args.quick else args.profile or "paper")
     settings = _settings(args, profile)
     seed_everything(args.seed)
     if args.model == "gbpm":

@@ -48,6 +48,13 @@ PROFILES: dict[str, Profile] = {
         data={"gbpm": {"tile": 64, "tiles_per_epoch": 32}},
     ),
 }
+# `hybridnav reproduce --quick`: the quick profile's narrow models trained long enough to beat chance in
+# Table I (a few minutes per model on 2 CPU cores). lr 1e-3, not the paper's 5e-4: 4 epochs are too few
+# for the smaller step. Still not for reported tables.
+PROFILES["small"] = Profile(
+    "small", epochs=4, batch_size=16, lr=1e-3, max_train_samples=512, max_test_samples=128,
+    models=PROFILES["quick"].models, data={"gbpm": {"tile": 64, "tiles_per_epoch": 128}},
+)
 
 
 def get_profile(name: str) -> Profile:
