@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from hybridnav.cli.main import main
-from hybridnav.data.gbpm_tiles import read_grid_json, write_raster_png
+from hybridnav.data.raster_io import read_grid_json, write_raster_png
 from hybridnav.models.gbpm import GBPM
 from hybridnav.train.checkpoint import save_checkpoint
 from hybridnav.types import GeoReference, RasterMap

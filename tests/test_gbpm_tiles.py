@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from hybridnav.data.gbpm_tiles import (
-    OVERHEAD_DIR, CoverageWorld, GBPMTiles, _augment, coverage_mask, load_coverage_worlds, write_raster_png,
+    OVERHEAD_DIR, CoverageWorld, GBPMTiles, _augment, coverage_mask, load_coverage_worlds,
 )
 from hybridnav.data.generate import MANIFEST
+from hybridnav.data.raster_io import write_raster_png
 from hybridnav.data.recon import write_recon
 from hybridnav.data.synthetic import synthetic_record
 from hybridnav.errors import HybridnavError

@@ -20,7 +20,7 @@ DEFAULT_CHECKPOINT = "runs/gbpm"
 
 def load_overhead(path: Path, resolution: float | None, x_min: float | None, y_max: float | None) -> RasterMap:
     """The image as RGB uint8 on its grid: explicit flags win, else the sidecar PATH.json."""
-    from hybridnav.data.gbpm_tiles import read_grid_json, read_rgb
+    from hybridnav.data.raster_io import read_grid_json, read_rgb
 
     if not path.is_file():
         raise HybridnavError(f"{path}: no such file; pass an overhead image (PNG/JPEG)")
@@ -43,7 +43,7 @@ def load_overhead(path: Path, resolution: float | None, x_min: float | None, y_m
 
 
 def run_predict(args: argparse.Namespace) -> int:
-    from hybridnav.data.gbpm_tiles import write_raster_png
+    from hybridnav.data.raster_io import write_raster_png
     from hybridnav.models.gbpm import GBPMGlobalModel
 
     overhead = load_overhead(Path(args.map), args.resolution, args.x_min, args.y_max)

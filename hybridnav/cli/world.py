@@ -28,7 +28,7 @@ def _write(path: Path, image_bgr: np.ndarray) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hybridnav.data.gbpm_tiles import write_raster_png
+    from hybridnav.data.raster_io import write_raster_png
     from hybridnav.sim.world import MujocoOutdoorWorld
 
     out = Path(args.out)

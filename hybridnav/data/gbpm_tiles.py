@@ -13,7 +13,6 @@ eastern strip (test_fraction of its width, at least one tile).
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from collections.abc import Iterator, Sequence
@@ -21,17 +20,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import h5py
 import numpy as np
 import torch
 
-from hybridnav.data.files import atomic_write, dataset_files
+from hybridnav.data.files import dataset_files
+from hybridnav.data.raster_io import read_grid_json, read_rgb, write_raster_png
 from hybridnav.data.generate import MANIFEST, read_manifest
 from hybridnav.data.recon import EXTRAS
 from hybridnav.errors import HybridnavError, where
 from hybridnav.progress import progress
-from hybridnav.types import GeoReference, RasterMap
+from hybridnav.types import RasterMap
 
 log = logging.getLogger(__name__)
 
@@ -246,56 +245,6 @@ class GBPMTiles:
 
 OVERHEAD_DIR = "gbpm_overhead"  # inside the data dir: one PNG + grid JSON per world seed
 MAX_LETHAL_FRACTION = 0.05  # driven points on lethal ground beyond this: the seed is not the world driven in
-
-
-def raster_meta(raster: RasterMap) -> dict[str, Any]:
-    """A RasterMap's grid as JSON: what another tool needs to place its pixels in the world."""
-    georef = None if raster.georef is None else {"lat0": raster.georef.lat0, "lon0": raster.georef.lon0}
-    return {"resolution": raster.resolution, "x_min": raster.x_min, "y_max": raster.y_max,
-            "height": raster.shape[0], "width": raster.shape[1], "georef": georef}
-
-
-def read_grid_json(path: Path) -> tuple[dict[str, Any], float, float, float, GeoReference | None]:
-    """(whole JSON, resolution, x_min, y_max, georef) of a grid sidecar, every key checked."""
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise HybridnavError(f"{path}: unreadable grid JSON ({exc.__class__.__name__}); fix or delete it") from exc
-    if not isinstance(meta, dict):
-        raise HybridnavError(f"{path}: expected a JSON object with resolution, x_min, y_max")
-    values = []
-    for key in ("resolution", "x_min", "y_max"):
-        value = meta.get(key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise HybridnavError(f"{where(path, key)}: missing or not a finite number; write it in metres")
-        values.append(float(value))
-    if values[0] <= 0:
-        raise HybridnavError(f"{where(path, 'resolution')}: must be > 0 metres per pixel")
-    georef = None
-    if meta.get("georef") is not None:
-        g = meta["georef"]
-        if not isinstance(g, dict) or not all(isinstance(g.get(k), (int, float)) for k in ("lat0", "lon0")):
-            raise HybridnavError(f"{where(path, 'georef')}: expected {{\"lat0\": deg, \"lon0\": deg}} or null")
-        georef = GeoReference(float(g["lat0"]), float(g["lon0"]))
-    return meta, values[0], values[1], values[2], georef
-
-
-def read_rgb(path: Path) -> np.ndarray:
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise HybridnavError(f"{path}: not a readable image (truncated or not PNG/JPEG); pass an RGB overhead image")
-    return np.ascontiguousarray(bgr[:, :, ::-1])
-
-
-def write_raster_png(path: Path, raster: RasterMap, extra: dict[str, Any]) -> None:
-    """PNG + grid JSON beside it, each written atomically so a killed run leaves no half cache."""
-    data = raster.data[:, :, ::-1] if raster.data.ndim == 3 else raster.data
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(data))
-    if not ok:
-        raise HybridnavError(f"{path}: PNG encoding failed for an array of {raster.data.dtype} {raster.data.shape}")
-    atomic_write(path, lambda tmp: tmp.write_bytes(buf.tobytes()))
-    text = json.dumps({**raster_meta(raster), **extra}, indent=1)
-    atomic_write(path.with_suffix(".json"), lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def _read_poses(path: Path) -> tuple[int | None, np.ndarray]:

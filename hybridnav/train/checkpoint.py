@@ -172,7 +172,7 @@ def has_checkpoint(out_dir: str | Path) -> bool:
 def read_config(path: str | Path) -> dict[str, Any]:
     """config.json of the checkpoint at `path` (kind, name, config, weights_sha256), validated."""
     ckpt = resolve(path)
-    meta = _read_json(ckpt / CONFIG, f"retrain into a fresh --out directory")
+    meta = _read_json(ckpt / CONFIG, "retrain into a fresh --out directory")
     for key, tp in (("format", str), ("kind", str), ("name", str), ("config", dict), ("weights_sha256", str)):
         if not isinstance(meta.get(key), tp):
             raise HybridnavError(f"{ckpt / CONFIG}: key '{key}' missing or not a {tp.__name__}; "
