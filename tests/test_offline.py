@@ -14,6 +14,7 @@ from torch import nn
 from eval.offline import FarClosePairs, cluster_share, far_close_correct, parse_models, run_offline, within
 from hybridnav import registry
 from hybridnav.cli.main import main
+from hybridnav.errors import HybridnavError
 from hybridnav.data.recon import write_recon
 from hybridnav.data.synthetic import drive, synthetic_record
 from hybridnav.train.checkpoint import save_checkpoint
@@ -157,12 +158,34 @@ def test_lifting_model_is_built_with_the_dataset_camera(data_dir):
     from hybridnav.cli.train import _local
     from hybridnav.train.profiles import get_profile
 
-    args = argparse.Namespace(data=str(data_dir), dataset=None, model="lbpm", seed=0)
+    args = argparse.Namespace(data=str(data_dir), dataset=None, model="lbpm", seed=0, neighbour_run=1)
     model, data = _local(args, get_profile("quick"))
     camera = read_trajectories(data_dir)[0].camera
     assert model.camera.fx == pytest.approx(camera.fx) and np.allclose(model.camera.cam_to_robot, camera.cam_to_robot)
     assert data.model_context == model.context_size
-    _, vdata = _local(argparse.Namespace(data=str(data_dir), dataset=None, model="viking", seed=0),
+    _, vdata = _local(argparse.Namespace(data=str(data_dir), dataset=None, model="viking", seed=0, neighbour_run=1),
                       get_profile("quick"))
     batch = next(iter(vdata.test_batches(4)))
     assert batch["context_idx"].shape[1] == 0  # ViKiNG: same samples, no context frames
+
+
+def test_neighbour_runs_cover_every_sample_once_and_share_frames(data_dir):
+    trajectories = read_trajectories(data_dir)
+    train, test = split_trajectories(data_dir, trajectories)
+
+    def epoch(run: int, seed: int = 0) -> list[dict]:
+        data = LocalTrainingData.from_trajectories(train, test, neighbour_run=run)
+        return list(data.train_batches(epoch=1, batch_size=16, seed=seed))
+
+    def frames_per_batch(batches: list[dict]) -> float:
+        return sum(b["frames"].shape[0] for b in batches) / len(batches)
+
+    iid, runs = epoch(1), epoch(4)
+    assert LocalTrainingData.from_trajectories(train, test, neighbour_run=4).sampling() == {"neighbour_run": 4}
+    # the same samples, each once; only the order differs
+    labels = lambda bs: sorted(float(x) for b in bs for x in b["distance"])  # noqa: E731
+    assert labels(iid) == labels(runs)
+    assert all(torch.equal(a["frames"], b["frames"]) for a, b in zip(runs, epoch(4)))  # deterministic
+    assert frames_per_batch(runs) < 0.75 * frames_per_batch(iid)
+    with pytest.raises(HybridnavError, match="neighbour-run must be ≥ 1"):
+        LocalTrainingData.from_trajectories(train, test, neighbour_run=0)

@@ -41,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="dataset format of --data (default: detected); local models only")
     p.add_argument("--bf16", action="store_true", help="bf16 autocast (about 2x faster on this CPU; lower precision)")
     p.add_argument("--channels-last", action="store_true", help="channels_last memory format (pairs with --bf16)")
+    p.add_argument("--neighbour-run", type=int, default=1, metavar="N",
+                   help="local models: shuffle runs of N consecutive samples so batches share context frames "
+                        "(fewer frames to encode per batch; default 1, i.i.d. samples)")
     p.add_argument("--restart", action="store_true", help="ignore a checkpoint in --out and train from scratch")
     p.set_defaults(func=_main)
 
@@ -64,7 +67,8 @@ def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
     model = create("local_model", args.model, **kwargs)
     data = LocalTrainingData.from_trajectories(train, test, seed=args.seed, model_context=int(model.context_size),
                                                max_train_samples=profile.max_train_samples,
-                                               max_test_samples=profile.max_test_samples)
+                                               max_test_samples=profile.max_test_samples,
+                                               neighbour_run=args.neighbour_run)
     return model, data
 
 

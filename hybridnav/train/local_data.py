@@ -96,9 +96,13 @@ class LocalTrainingData:
     """Train and test SampleIndexes; shuffled per (epoch, seed), the test split in a fixed order."""
 
     def __init__(self, train: SampleIndex, test: SampleIndex, model_context: int = CONTEXT_SIZE,
-                 max_train_samples: int | None = None, max_test_samples: int | None = None) -> None:
+                 max_train_samples: int | None = None, max_test_samples: int | None = None,
+                 neighbour_run: int = 1) -> None:
+        if neighbour_run < 1:
+            raise HybridnavError(f"--neighbour-run must be ≥ 1 (1 shuffles single samples), got {neighbour_run}")
         self.train, self.test = train, test
         self.model_context = model_context
+        self.neighbour_run = neighbour_run
         self.train_ids = subsample(len(train), max_train_samples)
         self.test_ids = subsample(len(test), max_test_samples)
         if len(self.train_ids) < 2 or len(self.test_ids) < 1:
@@ -119,8 +123,21 @@ class LocalTrainingData:
         full, rest = divmod(len(self.train_ids), batch_size)
         return full + (rest >= 2)
 
+    def sampling(self) -> dict[str, Any]:
+        """What, besides the optimiser settings, fixes the batch order: a resume must keep it."""
+        return {"neighbour_run": self.neighbour_run}
+
     def train_batches(self, epoch: int, batch_size: int, seed: int) -> Iterator[dict[str, torch.Tensor]]:
-        order = np.random.default_rng([seed, epoch]).permutation(self.train_ids)
+        """Shuffled per (seed, epoch). With neighbour_run = n, runs of n consecutive samples (same
+        trajectory, neighbouring times) are shuffled instead of single samples: their context windows
+        overlap, so a per-frame encoder (LBPM, ViKiNG) encodes far fewer distinct frames per batch, at the
+        price of less independent samples within a batch."""
+        rng = np.random.default_rng([seed, epoch])
+        if self.neighbour_run == 1:
+            order = rng.permutation(self.train_ids)
+        else:
+            runs = np.array_split(self.train_ids, np.arange(self.neighbour_run, len(self.train_ids), self.neighbour_run))
+            order = np.concatenate([runs[i] for i in rng.permutation(len(runs))])
         for chunk in batches_of(order.tolist(), batch_size):
             if len(chunk) >= 2:
                 yield self._batch(self.train, np.asarray(chunk))

@@ -33,7 +33,11 @@ Evaluate = Callable[[nn.Module, "TrainingData", torch.device], dict[str, float]]
 
 
 class TrainingData(Protocol):
-    """Train/test batches for one model; batches are dicts of CPU tensors."""
+    """Train/test batches for one model; batches are dicts of CPU tensors.
+
+    Data whose batch order has settings of its own may also define `sampling() -> dict`; fit saves
+    it with the run and refuses to resume with other values.
+    """
 
     def train_batches(self, epoch: int, batch_size: int, seed: int) -> Iterable[Batch]:
         """This epoch's shuffled batches; the same (epoch, seed) must give the same batches."""
@@ -153,7 +157,8 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
     if channels_last:
         model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
-    hyper = _hyper(model_name, lr, batch_size, seed, bf16)
+    # Data that can order batches in more than one way says how (LocalTrainingData.sampling).
+    hyper = {**_hyper(model_name, lr, batch_size, seed, bf16), **getattr(data, "sampling", dict)()}
     start, history = 0, []
     if resume and has_checkpoint(out):
         start, history = _resume(model, optimizer, out, kind, hyper)
