@@ -182,6 +182,7 @@ def test_neighbour_runs_cover_every_sample_once_and_share_frames(data_dir):
 
     iid, runs = epoch(1), epoch(4)
     assert LocalTrainingData.from_trajectories(train, test, neighbour_run=4).sampling() == {"neighbour_run": 4}
+    assert LocalTrainingData.from_trajectories(train, test).sampling() == {}
     # the same samples, each once; only the order differs
     labels = lambda bs: sorted(float(x) for b in bs for x in b["distance"])  # noqa: E731
     assert labels(iid) == labels(runs)
@@ -189,3 +190,10 @@ def test_neighbour_runs_cover_every_sample_once_and_share_frames(data_dir):
     assert frames_per_batch(runs) < 0.75 * frames_per_batch(iid)
     with pytest.raises(HybridnavError, match="neighbour-run must be ≥ 1"):
         LocalTrainingData.from_trajectories(train, test, neighbour_run=0)
+
+
+def test_resume_refuses_another_neighbour_run(data_dir, tmp_path):
+    out = tmp_path / "gnm"
+    base = ["train", "gnm", "--data", str(data_dir), "--out", str(out), "--quick", "--epochs", "1"]
+    assert main([*base, "--neighbour-run", "4"]) == 0
+    assert main([*base, "--epochs", "2"]) == 2  # the saved run shuffled runs of 4: refused, one line

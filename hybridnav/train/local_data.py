@@ -124,8 +124,9 @@ class LocalTrainingData:
         return full + (rest >= 2)
 
     def sampling(self) -> dict[str, Any]:
-        """What, besides the optimiser settings, fixes the batch order: a resume must keep it."""
-        return {"neighbour_run": self.neighbour_run}
+        """What, besides the optimiser settings, fixes the batch order: a resume must keep it. The
+        default (i.i.d. samples) is left out, so runs saved before the option existed still resume."""
+        return {} if self.neighbour_run == 1 else {"neighbour_run": self.neighbour_run}
 
     def train_batches(self, epoch: int, batch_size: int, seed: int) -> Iterator[dict[str, torch.Tensor]]:
         """Shuffled per (seed, epoch). With neighbour_run = n, runs of n consecutive samples (same

@@ -120,9 +120,11 @@ def _resume(model: nn.Module, optimizer: torch.optim.Optimizer, out: Path, kind:
             f"{out}: holds a {meta['name']} checkpoint with config {meta['config']}, not {hyper['model_name']} "
             f"with {config}; use another --out directory (or delete this one) to train a different model")
     state = load_training_state(out)
-    saved = {k: state.trainer.get(k) for k in hyper}
-    if saved != hyper:
-        diff = ", ".join(f"{k}: saved {saved[k]!r} vs now {hyper[k]!r}" for k in hyper if saved[k] != hyper[k])
+    keys = sorted(set(hyper) | set(state.trainer.get("settings", hyper)))  # a setting absent now counts too
+    saved = {k: state.trainer.get(k) for k in keys}
+    now = {k: hyper.get(k) for k in keys}
+    if saved != now:
+        diff = ", ".join(f"{k}: saved {saved[k]!r} vs now {now[k]!r}" for k in keys if saved[k] != now[k])
         raise HybridnavError(f"{state.checkpoint_dir}/trainer.json: resume needs the same settings ({diff}); "
                              f"pass the saved values or use another --out directory")
     load_weights(model, out)
@@ -201,7 +203,7 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
                 record.update(evaluate(model, data, dev))
         history.append(record)
         save_checkpoint(out, model, model_name, kind, optimizer=optimizer,
-                        trainer={**hyper, "epoch": epoch + 1, "epochs": epochs, "history": history},
+                        trainer={**hyper, "settings": sorted(hyper), "epoch": epoch + 1, "epochs": epochs, "history": history},
                         tag=f"epoch_{epoch + 1:04d}")
         print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items()))
     model.eval()
