@@ -190,6 +190,16 @@ class CostField:
         return math.isfinite(self.path_cost(waypoints))
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _axis_walk(p0: float, cell: int, d: float) -> tuple[int, float, float]:
+    """One axis of the cell traversal: (cell step, segment fraction per cell, fraction to the first border)."""
+    if d > 0:
+        return 1, 1.0 / d, (cell + 1 - p0) / d
+    if d < 0:
+        return -1, -1.0 / d, (p0 - cell) / -d
+    return 0, math.inf, math.inf
+
+
 @numba.njit(cache=True, nogil=True)
 def segment_integral(data: np.ndarray, u0: float, v0: float, u1: float, v1: float, res: float) -> float:
     """Amanatides–Woo traversal: visit each cell the segment crosses with the length inside it.
@@ -204,18 +214,8 @@ def segment_integral(data: np.ndarray, u0: float, v0: float, u1: float, v1: floa
         return 0.0
     c = min(max(int(math.floor(u0)), 0), w - 1)
     r = min(max(int(math.floor(v0)), 0), h - 1)
-    if du > 0:
-        step_c, dt_c, t_c = 1, 1.0 / du, (c + 1 - u0) / du
-    elif du < 0:
-        step_c, dt_c, t_c = -1, -1.0 / du, (u0 - c) / -du
-    else:
-        step_c, dt_c, t_c = 0, math.inf, math.inf
-    if dv > 0:
-        step_r, dt_r, t_r = 1, 1.0 / dv, (r + 1 - v0) / dv
-    elif dv < 0:
-        step_r, dt_r, t_r = -1, -1.0 / dv, (v0 - r) / -dv
-    else:
-        step_r, dt_r, t_r = 0, math.inf, math.inf
+    step_c, dt_c, t_c = _axis_walk(u0, c, du)
+    step_r, dt_r, t_r = _axis_walk(v0, r, dv)
     t = 0.0
     total = 0.0
     while True:

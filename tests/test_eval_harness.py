@@ -75,6 +75,18 @@ def store_rows(out: Path) -> list[tuple]:
     return [(*r[:4], {k: v for k, v in json.loads(r[4]).items() if "_ms" not in k}) for r in rows]
 
 
+# an agent that uses every component kind, the global planner included
+PLANNED_AGENT = """
+[[agents]]
+name = "planned"
+local_model = "fake-fan"
+global_model = "fake-truth"
+global_planner = "fake-grid"
+selector = "fake-toward-goal"
+tracker = "fake-pursuit"
+"""
+
+
 # ------------------------------------------------------------------------------------------ metrics
 def test_metrics_on_hand_made_trajectory() -> None:
     # An L-shaped drive: 3 m east then 4 m north; shortest path 5 m (straight line).
@@ -139,15 +151,7 @@ def test_same_seed_same_metrics_and_seeds_differ(tmp_path: Path) -> None:
 
 
 def test_route_scenario_and_planner_agent(tmp_path: Path) -> None:
-    agents = agent("plain") + """
-[[agents]]
-name = "planned"
-local_model = "fake-fan"
-global_model = "fake-truth"
-global_planner = "fake-grid"
-selector = "fake-toward-goal"
-tracker = "fake-pursuit"
-"""
+    agents = agent("plain") + PLANNED_AGENT
     scen = """
 [[scenarios]]
 name = "route"
@@ -240,15 +244,7 @@ def test_ray_executor_on_local_instance(tmp_path: Path) -> None:
 
 # ------------------------------------------------------------------------------------------ recording
 def test_record_writes_rrd_per_episode(tmp_path: Path) -> None:
-    agents = """
-[[agents]]
-name = "planned"
-local_model = "fake-fan"
-global_model = "fake-truth"
-global_planner = "fake-grid"
-selector = "fake-toward-goal"
-tracker = "fake-pursuit"
-"""
+    agents = PLANNED_AGENT
     run_sweep(write_config(tmp_path, agents, seeds=1), tmp_path / "o", workers=0, record=True)
     rrd = tmp_path / "o" / "recordings" / "planned__easy__0.rrd"
     assert rrd.is_file() and rrd.stat().st_size > 10_000
