@@ -59,6 +59,7 @@ PAPER = {
     "lbpm": {"far_close": 97.77, "le3": 81.62, "le2": 68.85, "le1": 45.77},
 }
 PAPER_ORDER = ("viking", "gnm", "lbpm")
+EPOCH_PAIRS = 512  # far/close pairs in the per-epoch check (the final Table I uses every pair)
 
 
 def far_close_correct(pred_far: np.ndarray, pred_close: np.ndarray) -> np.ndarray:
@@ -141,12 +142,18 @@ def score_model(model: nn.Module, test_index: SampleIndex, pairs: FarClosePairs,
 
 
 def distance_metrics(model: nn.Module, data: LocalTrainingData, device: torch.device) -> dict[str, float]:
-    """Per-epoch check for the trainer: distance accuracy ≤ 1, 2, 3 on its (sub-sampled) test samples."""
+    """Per-epoch Table I figures for the trainer's curves, on the test split: distance accuracy ≤ 1, 2, 3
+    over its (sub-sampled) positive samples, and far/close over at most EPOCH_PAIRS fixed pairs."""
     ids = data.test_ids[~data.test.negative[data.test_ids]]
     pred = predict(model, data.test, ids, device, desc="test distance")
     label = data.test.distance[ids]
     out = {f"test_le{k}": float(within(pred, label, k).mean()) for k in THRESHOLDS}
     out["test_mae"] = float(np.mean(np.abs(pred - label)))
+    pairs = FarClosePairs.build(data.test.trajectories)
+    rows = np.random.default_rng(0).permutation(len(pairs.close_rows))[:EPOCH_PAIRS]
+    pred_close = predict(model, pairs.close, pairs.close_rows[rows], device, desc="test close goals")
+    pred_far = predict(model, pairs.far, pairs.far_rows[rows], device, desc="test far goals")
+    out["test_far_close"] = float(far_close_correct(pred_far, pred_close).mean())
     return out
 
 
@@ -215,16 +222,24 @@ def run_offline(data_dir: str | Path, models: dict[str, Path], out_dir: str | Pa
     dev = resolve_device(device)
     for path in models.values():
         resolve(path)  # fail on a bad checkpoint before reading the dataset
-    trajectories = read_trajectories(data_dir, dataset)
-    train, test = split_trajectories(data_dir, trajectories, seed=seed)
-    test_index = LocalTrainingData.from_trajectories(train, test, seed=seed).test
-    pairs = FarClosePairs.build(test, seed=seed + 7)
+    metas = {label: read_config(path) for label, path in models.items()}
+    for label, meta in metas.items():
+        if meta["kind"] != "local_model":
+            raise HybridnavError(f"{resolve(models[label]) / 'config.json'}: kind is '{meta['kind']}', Table I "
+                                 "scores local models (lbpm, gnm, viking) only")
+    # Each model reads the frames at the size it was trained at; samples and pairs depend only on the
+    # trajectories' poses and lengths, so every model is still scored on the same pairs.
+    by_size: dict[tuple[int, int], tuple[SampleIndex, FarClosePairs, list[Trajectory]]] = {}
     rows: dict[str, dict[str, Any]] = {}
     for label, path in models.items():
-        meta = read_config(path)
-        if meta["kind"] != "local_model":
-            raise HybridnavError(f"{resolve(path) / 'config.json'}: kind is '{meta['kind']}', Table I scores "
-                                 "local models (lbpm, gnm, viking) only")
+        meta = metas[label]
+        size = (int(meta["config"].get("image_width", 128)), int(meta["config"].get("image_height", 96)))
+        if size not in by_size:
+            trajectories = read_trajectories(data_dir, dataset, image_width=size[0], image_height=size[1])
+            train, test = split_trajectories(data_dir, trajectories, seed=seed)
+            test_index = LocalTrainingData.from_trajectories(train, test, seed=seed).test
+            by_size[size] = (test_index, FarClosePairs.build(test, seed=seed + 7), test)
+        test_index, pairs, test = by_size[size]
         rows[label] = {**score_model(load_model(path, dev), test_index, pairs, test, dev, label, seed),
                        "registry_name": meta["name"], "config": meta["config"], "checkpoint": str(path),
                        "epochs": trainer_info(path).get("epoch", "?")}

@@ -163,6 +163,18 @@ class Candidates:
     def __len__(self) -> int:
         return int(self.waypoints.shape[0])
 
+    def spread(self) -> float:
+        """Mean pairwise distance (m) between the candidates' end points; 0 for one candidate.
+
+        It measures what a selector can choose between: candidates a few centimetres apart leave no
+        choice, however they are scored.
+        """
+        ends = np.asarray(self.waypoints, dtype=np.float64)[:, -1, :2]
+        if len(ends) < 2 or not np.isfinite(ends).all():
+            return 0.0 if len(ends) < 2 else float("nan")
+        gaps = np.linalg.norm(ends[:, None] - ends[None], axis=-1)
+        return float(gaps.sum() / (len(ends) * (len(ends) - 1)))
+
 
 @dataclass
 class Route:

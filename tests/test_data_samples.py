@@ -164,3 +164,11 @@ def test_split_reproducible_and_saved(tmp_path):
     assert again == first
     with pytest.raises(HybridnavError, match="split.json"):
         load_or_create_split(tmp_path, names[1:])
+
+
+def test_split_keeps_each_generated_world_on_one_side():
+    names = [f"world{w:06d}_traj{j:03d}" for w in range(10) for j in range(4)]
+    split = make_split(names, 0.2, 0)
+    test_worlds = {n.split("_")[0] for n in split.test}
+    assert len(test_worlds) == 2 and len(split.test) == 8
+    assert test_worlds.isdisjoint({n.split("_")[0] for n in split.train})

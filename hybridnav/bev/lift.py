@@ -17,9 +17,20 @@ from torch import nn
 from hybridnav.bev.grid import DepthBins
 
 
-def conv_bn_act(cin: int, cout: int, kernel: int = 3, stride: int = 1) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(cin, cout, kernel, stride, kernel // 2, bias=False), nn.BatchNorm2d(cout),
-                         nn.SiLU(inplace=True))
+NORMS = ("batch", "group")
+
+
+def conv_bn_act(cin: int, cout: int, kernel: int = 3, stride: int = 1, norm: str = "batch") -> nn.Sequential:
+    """Conv → norm → SiLU. "group" (GroupNorm) normalises each sample on its own: BEV grids are mostly
+    empty cells, and BatchNorm's running statistics of such sparse maps diverge from the batch ones, so
+    a BEV network with BatchNorm predicts differently in train and eval mode."""
+    layer = nn.BatchNorm2d(cout) if norm == "batch" else nn.GroupNorm(_groups(cout), cout)
+    return nn.Sequential(nn.Conv2d(cin, cout, kernel, stride, kernel // 2, bias=False), layer, nn.SiLU(inplace=True))
+
+
+def _groups(channels: int, target: int = 8) -> int:
+    """The largest group count ≤ target that divides `channels`."""
+    return next(g for g in range(min(target, channels), 0, -1) if channels % g == 0)
 
 
 class LiftHead(nn.Module):

@@ -1,8 +1,9 @@
-"""`hybridnav reproduce --out DIR [--quick]`: the paper's pipeline end to end, resumable.
+"""`hybridnav reproduce --plan {quick,cpu,paper} --out DIR`: the paper's pipeline end to end, resumable.
 
 It runs the same sub-commands a user would (data generate, train ×4, eval offline, eval run,
 eval report), printing each, so any step can be rerun or changed by hand. Every step resumes:
-running the command again after an interruption continues where it stopped.
+running the command again after an interruption continues where it stopped. Each stage's wall
+time goes into DIR/reproduce.json as it finishes, summed over the runs that worked on it.
 """
 
 from __future__ import annotations
@@ -10,12 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
 from hybridnav.config import load_toml
+from hybridnav.errors import HybridnavError
 
 LOCAL_MODELS = ("viking", "gnm", "lbpm")
 
@@ -37,6 +40,11 @@ PLANS = {
     # recordings, so the 20% test split holds more than one and the intervals do not collapse.
     "quick": Plan(worlds=4, steps=120, trajectories_per_world=3, world_size_m=60, train_profile="small",
                   experiment="reproduce-quick.toml"),
+    # Under an hour on 2 CPU cores, with models that learn: 10 worlds × 4 recordings × 300 frames
+    # (2 worlds, 8 recordings held out by the split), the cpu training profile, and 30 episodes per
+    # agent and scenario in worlds no recording was driven in.
+    "cpu": Plan(worlds=10, steps=300, trajectories_per_world=4, world_size_m=120, train_profile="cpu",
+                experiment="reproduce-cpu.toml"),
     # The paper's training settings (30 epochs, batch 32) on a RECON-sized share of generated data,
     # and the closed-loop sweep with many more trials than the paper's 5 per cell. Hours on a GPU.
     "paper": Plan(worlds=20, steps=600, trajectories_per_world=5, world_size_m=200, train_profile="paper",
@@ -66,44 +74,77 @@ def experiment_with_checkpoints(name: str, out: Path) -> dict[str, Any]:
     return doc
 
 
+class StageLog:
+    """reproduce.json: the plan, and each stage's wall time, saved after every stage."""
+
+    def __init__(self, out: Path, plan_name: str, plan: Plan, seed: int) -> None:
+        self.path = out / "reproduce.json"
+        previous = json.loads(self.path.read_text(encoding="utf-8")) if self.path.is_file() else {}
+        same = previous.get("plan") == plan_name and previous.get("seed") == seed
+        self.doc: dict[str, Any] = {"plan": plan_name, "seed": seed, "plan_sizes": asdict(plan),
+                                    "stages": previous.get("stages", {}) if same else {}}
+
+    def run(self, stage: str, work: Callable[[], Any]) -> Any:
+        start = time.perf_counter()
+        result = work()
+        entry = self.doc["stages"].setdefault(stage, {"wall_s": 0.0, "runs": 0})
+        entry["wall_s"] = round(entry["wall_s"] + time.perf_counter() - start, 1)
+        entry["runs"] += 1
+        self.save()
+        return result
+
+    def save(self, **extra: Any) -> None:
+        self.doc.update(extra)
+        self.doc["total_wall_s"] = round(sum(s["wall_s"] for s in self.doc["stages"].values()), 1)
+        self.path.write_text(json.dumps(self.doc, indent=2), encoding="utf-8")
+
+
 def run(args: argparse.Namespace) -> int:
     from eval.experiment import parse_experiment
     from eval.report import write_report
     from eval.sweep import run_sweep
 
-    plan = PLANS["quick" if args.quick else "paper"]
+    if args.quick and args.plan not in (None, "quick"):
+        raise HybridnavError(f"--quick and --plan {args.plan} disagree; give one of them")
+    plan_name = "quick" if args.quick else args.plan or "paper"
+    plan = PLANS[plan_name]
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    data = out / "data"
-    _run(["data", "generate", "--out", str(data), "--worlds", str(plan.worlds), "--steps", str(plan.steps),
-          "--seed", str(args.seed), "--trajectories-per-world", str(plan.trajectories_per_world),
-          "--world-param", f"size_m={plan.world_size_m}"])
-    for model in (*LOCAL_MODELS, "gbpm"):
-        _run(["train", model, "--data", str(data), "--out", str(out / model), "--seed", str(args.seed),
-              "--device", args.device, "--profile", plan.train_profile])
-    _run(["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
-          "--device", args.device, "--models", *[f"{m}={out / m}" for m in LOCAL_MODELS]])
+    log = StageLog(out, plan_name, plan, args.seed)
     label = out / plan.experiment
-    experiment = parse_experiment(experiment_with_checkpoints(plan.experiment, out), label)
+    experiment = parse_experiment(experiment_with_checkpoints(plan.experiment, out), label)  # fail before work
+    data = out / "data"
+    log.run("data", lambda: _run(
+        ["data", "generate", "--out", str(data), "--worlds", str(plan.worlds), "--steps", str(plan.steps),
+         "--seed", str(args.seed), "--trajectories-per-world", str(plan.trajectories_per_world),
+         "--world-param", f"size_m={plan.world_size_m}"]))
+    for model in (*LOCAL_MODELS, "gbpm"):
+        log.run(f"train {model}", lambda model=model: _run(
+            ["train", model, "--data", str(data), "--out", str(out / model), "--seed", str(args.seed),
+             "--device", args.device, "--profile", plan.train_profile]))
+    log.run("table1", lambda: _run(
+        ["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
+         "--device", args.device, "--models", *[f"{m}={out / m}" for m in LOCAL_MODELS]]))
     print(f"\n$ hybridnav eval run {label} --out {out / 'closed-loop'} --workers {args.workers}", flush=True)
-    summary = run_sweep(experiment, out / "closed-loop", args.executor, args.workers, args.record)
+    summary = log.run("closed loop", lambda: run_sweep(experiment, out / "closed-loop", args.executor,
+                                                       args.workers, args.record))
     print(f"{summary['ran']} episodes run ({summary['ok']} ok, {summary['failed']} failed), "
-          f"{summary['skipped']} already stored; {summary['episodes_per_min']:.2f} episodes/min")
-    report = write_report(out / "closed-loop", out / "report")
-    (out / "reproduce.json").write_text(json.dumps(
-        {"plan": "quick" if args.quick else "paper", "seed": args.seed, "plan_sizes": plan.__dict__,
-         "table1": str(out / "table1" / "table1.md"), "report": str(report),
-         "closed_loop": {k: v for k, v in summary.items() if k != "failures"},
-         "elapsed_s_this_run": time.perf_counter() - start}, indent=2), encoding="utf-8")
-    print(f"\nTable I: {out / 'table1' / 'table1.md'}\nTables II and III, ablations, plots: {report}")
+          f"{summary['skipped']} already stored")
+    report = log.run("report", lambda: write_report(out / "closed-loop", out / "report"))
+    log.save(table1=str(out / "table1" / "table1.md"), report=str(report),
+             closed_loop={k: v for k, v in summary.items() if k != "failures"})
+    print(f"\nTable I: {out / 'table1' / 'table1.md'}\nTables II and III, ablations, plots: {report}\n"
+          f"stage times: {log.path}")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="data → train LBPM, GNM, ViKiNG, GBPM → Table I → Tables II/III → report")
     p.add_argument("--out", required=True, help="output directory (rerun the same command to resume)")
-    p.add_argument("--quick", action="store_true", help="minutes on 2 CPU cores (tiny data and models)")
+    p.add_argument("--plan", choices=sorted(PLANS), default=None,
+                   help="quick: minutes, checks every stage runs; cpu: under an hour on 2 CPU cores, models "
+                        "that learn; paper: the paper's settings, for a GPU (default)")
+    p.add_argument("--quick", action="store_true", help="same as --plan quick")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2, help="closed-loop worker processes (0: in this process)")
     p.add_argument("--executor", choices=["local", "ray"], default="local")

@@ -12,6 +12,7 @@ from typing import Any
 from hybridnav.errors import HybridnavError
 from hybridnav.seeding import seed_everything
 from hybridnav.train.profiles import PROFILES, Profile, get_profile
+from hybridnav.train.schedule import LR_SCHEDULES
 
 GLOBAL_NETWORKS = ("gbpm",)  # trained here, served by a global model wrapper (see checkpoint.NETWORKS)
 
@@ -41,17 +42,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="dataset format of --data (default: detected); local models only")
     p.add_argument("--bf16", action="store_true", help="bf16 autocast (about 2x faster on this CPU; lower precision)")
     p.add_argument("--channels-last", action="store_true", help="channels_last memory format (pairs with --bf16)")
-    p.add_argument("--neighbour-run", type=int, default=1, metavar="N",
+    p.add_argument("--neighbour-run", type=int, default=None, metavar="N",
                    help="local models: shuffle runs of N consecutive samples so batches share context frames "
-                        "(fewer frames to encode per batch; default 1, i.i.d. samples)")
+                        "(fewer frames to encode per batch; default: the profile's, 1 = i.i.d. samples)")
+    p.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=None,
+                   help="constant, or cosine with a 5%% warm-up (default: the profile's)")
     p.add_argument("--restart", action="store_true", help="ignore a checkpoint in --out and train from scratch")
     p.set_defaults(func=_main)
 
 
 def _settings(args: argparse.Namespace, profile: Profile) -> dict[str, Any]:
-    return {"epochs": args.epochs or profile.epochs, "lr": args.lr or profile.lr,
+    return {"epochs": args.epochs or profile.epochs_for(args.model), "lr": args.lr or profile.lr,
             "batch_size": args.batch_size or profile.batch_size, "seed": args.seed, "device": args.device,
-            "resume": not args.restart, "bf16": args.bf16, "channels_last": args.channels_last}
+            "resume": not args.restart, "bf16": args.bf16, "channels_last": args.channels_last,
+            "lr_schedule": args.lr_schedule or profile.lr_schedule}
 
 
 def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
@@ -59,16 +63,20 @@ def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
     from hybridnav.registry import create, get
     from hybridnav.train.local_data import LocalTrainingData, common_camera, read_trajectories, split_trajectories
 
-    trajectories = read_trajectories(args.data, args.dataset)
+    width, height = profile.image_size
+    trajectories = read_trajectories(args.data, args.dataset, image_width=width, image_height=height)
     train, test = split_trajectories(args.data, trajectories, seed=args.seed)
     kwargs = profile.model_kwargs(args.model)
-    if "camera" in inspect.signature(get("local_model", args.model)).parameters:
+    parameters = inspect.signature(get("local_model", args.model)).parameters
+    if "image_width" in parameters and "image_height" in parameters:  # the frames as read, for any model
+        kwargs.update(image_width=width, image_height=height)
+    if "camera" in parameters:
         kwargs["camera"] = common_camera(trajectories, args.data).to_dict()
     model = create("local_model", args.model, **kwargs)
     data = LocalTrainingData.from_trajectories(train, test, seed=args.seed, model_context=int(model.context_size),
                                                max_train_samples=profile.max_train_samples,
                                                max_test_samples=profile.max_test_samples,
-                                               neighbour_run=args.neighbour_run)
+                                               neighbour_run=args.neighbour_run or profile.neighbour_run)
     return model, data
 
 

@@ -9,8 +9,9 @@ rerun with different ones into the same directory is refused rather than mixing 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -36,11 +37,24 @@ class GenerateConfig:
     trajectories_per_world: int = 1
     world: str = "mujoco-outdoor"
     world_params: dict[str, Any] = field(default_factory=dict)
+    explore_params: dict[str, Any] = field(default_factory=dict)  # ExploreConfig fields to override
+
+    def explore_config(self) -> ExploreConfig:
+        known = {f.name: f.type for f in fields(ExploreConfig)}
+        for key, value in self.explore_params.items():
+            if key not in known:
+                raise HybridnavError(f"--explore-param {key}: not an exploration setting; settings: {', '.join(known)}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise HybridnavError(f"--explore-param {key}={value!r}: expected a finite number")
+        return ExploreConfig(**{k: float(v) if known[k] == "float" else v for k, v in self.explore_params.items()})
 
     def key(self) -> dict[str, Any]:
         """What must match for a rerun to resume this directory."""
-        return {"format": FORMAT, "seed": self.seed, "steps": self.steps, "world": self.world,
-                "world_params": self.world_params, "trajectories_per_world": self.trajectories_per_world}
+        key = {"format": FORMAT, "seed": self.seed, "steps": self.steps, "world": self.world,
+               "world_params": self.world_params, "trajectories_per_world": self.trajectories_per_world}
+        if self.explore_params:  # absent when default, so directories generated before the option still resume
+            key["explore_params"] = self.explore_params
+        return key
 
 
 WORLDS_PER_SEED = 1000
@@ -77,6 +91,7 @@ def generate(cfg: GenerateConfig, make_world: Callable[[int], World]) -> dict[st
     if cfg.worlds > WORLDS_PER_SEED:
         raise HybridnavError(f"--worlds {cfg.worlds}: at most {WORLDS_PER_SEED} per --seed (world seeds are "
                              f"seed*{WORLDS_PER_SEED} + i); generate more under another --seed into another --out")
+    explore = cfg.explore_config()
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out) or {**cfg.key(), "worlds": [], "complete": False}
@@ -96,7 +111,7 @@ def generate(cfg: GenerateConfig, make_world: Callable[[int], World]) -> dict[st
             if todo or ws not in done:
                 world = make_world(ws)
                 try:
-                    explorer = Explorer(world, ExploreConfig())
+                    explorer = Explorer(world, explore)
                     for j in todo:
                         rng = np.random.default_rng([cfg.seed, i, j])
                         rec = explorer.record(cfg.steps, rng, world_seed=ws, on_frame=lambda: progress.update(1))

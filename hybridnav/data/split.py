@@ -1,12 +1,15 @@
 """Train/test split by whole trajectories, saved beside the data so every run uses the same one.
 
 Splitting by trajectory (not by sample) keeps near-duplicate neighbouring frames out of the test
-set, as visualnav-transformer does. The split file records the seed and fraction it was made with.
+set, as visualnav-transformer does. Recordings driven in the same generated world go to the same
+side, so test worlds are never seen in training: a model is scored on terrain it has not
+memorised. The split file records the seed and fraction it was made with.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +20,13 @@ from hybridnav.data.files import atomic_write
 from hybridnav.errors import HybridnavError
 
 SPLIT_FILE = "split.json"
+_GENERATED_NAME = re.compile(r"^(world\d+)_traj\d+")  # hybridnav.data.generate's file names
+
+
+def split_group(name: str) -> str:
+    """What must stay on one side of the split: the world of a generated recording, else the recording."""
+    match = _GENERATED_NAME.match(name)
+    return match.group(1) if match else name
 
 
 @dataclass(frozen=True)
@@ -28,18 +38,20 @@ class Split:
 
 
 def make_split(names: Sequence[str], test_fraction: float = 0.2, seed: int = 0) -> Split:
-    """Seeded shuffle of the sorted names; at least one test trajectory when there are two or more."""
+    """Seeded shuffle of the sorted split groups (see split_group); at least one test group when there
+    are two or more."""
     if not 0.0 <= test_fraction < 1.0:
         raise HybridnavError(f"test_fraction must be in [0, 1), got {test_fraction}")
-    ordered = sorted(set(names))
-    if len(ordered) != len(names):
+    if len(set(names)) != len(names):
         raise HybridnavError("trajectory names are not unique; a split by name needs unique names")
-    perm = np.random.default_rng(seed).permutation(len(ordered))
-    n_test = int(round(test_fraction * len(ordered)))
-    if test_fraction > 0 and len(ordered) >= 2:
-        n_test = min(max(n_test, 1), len(ordered) - 1)
-    test = sorted(ordered[i] for i in perm[:n_test])
-    train = sorted(ordered[i] for i in perm[n_test:])
+    groups = sorted({split_group(n) for n in names})
+    perm = np.random.default_rng(seed).permutation(len(groups))
+    n_test = int(round(test_fraction * len(groups)))
+    if test_fraction > 0 and len(groups) >= 2:
+        n_test = min(max(n_test, 1), len(groups) - 1)
+    test_groups = {groups[i] for i in perm[:n_test]}
+    test = sorted(n for n in names if split_group(n) in test_groups)
+    train = sorted(n for n in names if split_group(n) not in test_groups)
     return Split(train, test, seed, test_fraction)
 
 

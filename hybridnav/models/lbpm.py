@@ -32,19 +32,29 @@ import torch.nn.functional as F
 from torch import nn
 
 from hybridnav.bev.grid import BEVGrid, DepthBins, feature_camera
-from hybridnav.bev.lift import LiftHead, conv_bn_act, depth_loss
+from hybridnav.bev.lift import NORMS, LiftHead, conv_bn_act, depth_loss
 from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LocalModel
 from hybridnav.models.efficientnet import EfficientNetTrunk
 from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames
+from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
 from hybridnav.sim.camera import FrontCameraSpec
 from hybridnav.types import CameraModel, Candidates
 
 LIFT_STRIDE = 8
 STEM_STRIDE = 4
+GOAL_ENCODERS = ("bev", "stacked", "pooled")
 LABELS = ("distance", "waypoints", "gnss_offset", "action_mask", "negative")
+
+
+def bev_fusion(in_channels: int, channels: int, embed_dim: int, norm: str) -> nn.Sequential:
+    """Stacked 25×25 BEV codes → one embedding; the stride-2 convolutions see how the stacked maps differ."""
+    return nn.Sequential(
+        conv_bn_act(in_channels, channels, 1, norm=norm), conv_bn_act(channels, channels, 3, 2, norm=norm),
+        conv_bn_act(channels, channels, 3, 2, norm=norm),
+        nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(16 * channels, embed_dim), nn.SiLU())
 
 
 class LBPM(nn.Module, LocalModel):
@@ -56,17 +66,22 @@ class LBPM(nn.Module, LocalModel):
                  depth_supervision: bool = False, lambda_depth: float = 1.0, max_distance: float = 20.0,
                  gnss_scale: float = 10.0, embed_dim: int = 256, lift_channels: int = 128,
                  fuse_channels: int = 128, drop_path_rate: float = 0.0, trunk_weights: str | None = None,
-                 cache_size: int = 16) -> None:
+                 cache_size: int = 16, goal_encoder: str = "bev", bev_norm: str = "group",
+                 free_bits: float = 0.0) -> None:
         super().__init__()
         if context_size < 0 or horizon < 1 or latent_dim < 1 or max_distance <= 0 or gnss_scale <= 0 or cache_size < 0:
             raise HybridnavError(
                 f"lbpm: need context_size >= 0, horizon >= 1, latent_dim >= 1, max_distance > 0, gnss_scale > 0, "
                 f"cache_size >= 0; got {context_size}, {horizon}, {latent_dim}, {max_distance}, {gnss_scale}, {cache_size}")
+        if goal_encoder not in GOAL_ENCODERS or bev_norm not in NORMS or free_bits < 0:
+            raise HybridnavError(f"lbpm: need goal_encoder in {GOAL_ENCODERS}, bev_norm in {NORMS} and free_bits >= 0; "
+                                 f"got {goal_encoder!r}, {bev_norm!r}, {free_bits}")
         self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         self._config["trunk_weights"] = None  # a checkpoint carries the trained trunk itself
         self.context_size, self.horizon = context_size, horizon
         self.image_width, self.image_height = image_width, image_height
         self.lambda_action, self.beta_kl, self.lambda_depth = lambda_action, beta_kl, lambda_depth
+        self.goal_encoder, self.free_bits = goal_encoder, free_bits
         self.depth_supervision = depth_supervision
         self.max_distance, self.gnss_scale = max_distance, gnss_scale
         self.grid, self.bins = BEVGrid(), DepthBins()
@@ -87,13 +102,16 @@ class LBPM(nn.Module, LocalModel):
         self.lift = LiftHead(self.trunk.out_channels, self.bins.count, bev_channels, lift_channels)
         # Patchify 100×100 → 25×25 first: the stem runs once per frame and the fusion on the small grid.
         self.bev_stem = nn.Sequential(nn.Conv2d(bev_channels, bev_channels, STEM_STRIDE, STEM_STRIDE, bias=False),
-                                      nn.BatchNorm2d(bev_channels), nn.SiLU(inplace=True),
-                                      conv_bn_act(bev_channels, bev_channels))
-        self.fuse = nn.Sequential(
-            conv_bn_act((context_size + 1) * bev_channels, fuse_channels, 1),
-            conv_bn_act(fuse_channels, fuse_channels, 3, 2), conv_bn_act(fuse_channels, fuse_channels, 3, 2),
-            nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(16 * fuse_channels, embed_dim), nn.SiLU())
-        self.goal_proj = nn.Sequential(nn.Linear(self.trunk.out_channels[-1], embed_dim), nn.SiLU())
+                                      *conv_bn_act(bev_channels, bev_channels, 1, norm=bev_norm)[1:],
+                                      conv_bn_act(bev_channels, bev_channels, norm=bev_norm))
+        self.fuse = bev_fusion((context_size + 1) * bev_channels, fuse_channels, embed_dim, bev_norm)
+        if goal_encoder == "bev":  # the goal view lifted like the observations, stacked with the current BEV
+            self.goal_net: nn.Module = bev_fusion(2 * bev_channels, fuse_channels, embed_dim, bev_norm)
+        elif goal_encoder == "stacked":  # ViKiNG's q(z | o_w, o_t): current and goal images stacked on channels
+            encoder = MobileNetEncoder(2, width_mult, 4 * embed_dim)
+            self.goal_net = nn.Sequential(encoder, nn.Linear(encoder.out_dim, embed_dim), nn.SiLU())
+        else:  # "pooled": the goal's pooled stride-32 trunk features alone (late fusion)
+            self.goal_net = nn.Sequential(nn.Linear(self.trunk.out_channels[-1], embed_dim), nn.SiLU())
         self.posterior = GaussianLatent(2 * embed_dim, latent_dim)
         self.decoder = nn.Sequential(nn.Linear(embed_dim + latent_dim, 256), nn.SiLU(), nn.Linear(256, 256), nn.SiLU())
         self.head = nn.Linear(256, 1 + 4 * horizon + 2)
@@ -161,19 +179,22 @@ class LBPM(nn.Module, LocalModel):
         ctx, cur, goal = batch["context_idx"].long(), batch["current_idx"].long(), batch["goal_idx"].long()
         obs_idx = torch.cat([ctx, cur[:, None]], dim=1)  # (B, P+1), oldest first, current last
         used = torch.unique(torch.cat([obs_idx.reshape(-1), goal]))
-        obs_used = torch.unique(obs_idx)
+        lifted = used if self.goal_encoder == "bev" else torch.unique(obs_idx)  # frames that go through the BEV
         pos = torch.full((frames.shape[0],), -1, dtype=torch.long, device=frames.device)
         pos[used] = torch.arange(used.numel(), device=frames.device)
         feats = self.trunk(frames[used])
-        obs_rows = pos[obs_used]
-        logits, bev = self._bev([f[obs_rows] for f in feats])
+        logits, bev = self._bev([f[pos[lifted]] for f in feats])
         codes = self.bev_stem(bev)
-        obs_pos = torch.full_like(pos, -1)
-        obs_pos[obs_used] = torch.arange(obs_used.numel(), device=frames.device)
-        stacked = codes[obs_pos[obs_idx]]  # (B, P+1, C, h, w)
-        obs = self.fuse(stacked.flatten(1, 2))
-        goal_emb = self.goal_proj(feats[-1].mean(dim=(2, 3))[pos[goal]])
-        return {"obs": obs, "goal": goal_emb, "depth_logits": logits, "obs_frames": obs_used}
+        code_pos = torch.full_like(pos, -1)
+        code_pos[lifted] = torch.arange(lifted.numel(), device=frames.device)
+        obs = self.fuse(codes[code_pos[obs_idx]].flatten(1, 2))  # (B, P+1, C, h, w) stacked on channels
+        if self.goal_encoder == "bev":
+            goal_emb = self.goal_net(torch.cat([codes[code_pos[cur]], codes[code_pos[goal]]], dim=1))
+        elif self.goal_encoder == "stacked":
+            goal_emb = self.goal_net(torch.cat([frames[cur], frames[goal]], dim=1))
+        else:
+            goal_emb = self.goal_net(feats[-1].mean(dim=(2, 3))[pos[goal]])
+        return {"obs": obs, "goal": goal_emb, "depth_logits": logits, "obs_frames": lifted}
 
     def loss(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
         self._check_batch(batch, labels=True)
@@ -186,7 +207,7 @@ class LBPM(nn.Module, LocalModel):
         gnss_label = batch["gnss_offset"].to(gnss.dtype)
         positive = (~batch["negative"].bool()) & torch.isfinite(gnss_label).all(dim=-1)
         x_loss = masked_mse(gnss / self.gnss_scale, torch.nan_to_num(gnss_label) / self.gnss_scale, positive.to(gnss.dtype))
-        kl = kl_to_standard_normal(mu, logvar)
+        kl = kl_to_standard_normal(mu, logvar, self.free_bits)
         loss = d_loss + self.lambda_action * (a_loss + x_loss) + self.beta_kl * kl
         parts = {"distance_mse": float(d_loss.detach()), "action_mse": float(a_loss.detach()),
                  "gnss_mse": float(x_loss.detach()), "kl": float(kl.detach())}
@@ -272,7 +293,8 @@ class LBPM(nn.Module, LocalModel):
         frames = obs
         if goal is not None:
             goal_frame = propose_frames(goal, 1, self.image_width, self.image_height, "lbpm.propose goal", device)
-            keys.append(("goal", goal_id if goal_id is not None else self._digest(goal_frame[0])))
+            kind = "obs" if self.goal_encoder == "bev" else "goal"  # a BEV goal is cached like any lifted frame
+            keys.append((kind, goal_id if goal_id is not None else self._digest(goal_frame[0])))
             frames = torch.cat([obs, goal_frame])
         if generator is None and seed is not None:
             generator = torch.Generator(device=device).manual_seed(seed)
@@ -285,7 +307,12 @@ class LBPM(nn.Module, LocalModel):
             if goal is None:
                 z = self.posterior.prior(num_candidates, generator=generator, device=device)
             else:
-                goal_emb = self.goal_proj(enc[-1][0].unsqueeze(0))
+                if self.goal_encoder == "bev":
+                    goal_emb = self.goal_net(torch.cat([codes[-1], enc[-1][0]]).unsqueeze(0))
+                elif self.goal_encoder == "stacked":
+                    goal_emb = self.goal_net(torch.cat([obs[-1], goal_frame[0]]).unsqueeze(0))
+                else:
+                    goal_emb = self.goal_net(enc[-1][0].unsqueeze(0))
                 _, mu, logvar = self.posterior(torch.cat([goal_emb, obs_emb[:1]], dim=-1))
                 eps = torch.randn(num_candidates, mu.shape[-1], generator=generator, device=device)
                 z = mu + eps * torch.exp(0.5 * logvar)

@@ -29,6 +29,15 @@ class GaussianLatent(nn.Module):
         return torch.randn(n, self.latent_dim, generator=generator, device=device)
 
 
-def kl_to_standard_normal(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
-    """KL(N(mu, exp(logvar)) || N(0, I)), summed over latent dims, averaged over the batch."""
-    return (0.5 * (mu.pow(2) + logvar.exp() - 1.0 - logvar).sum(dim=-1)).mean()
+def kl_to_standard_normal(mu: torch.Tensor, logvar: torch.Tensor, free_bits: float = 0.0) -> torch.Tensor:
+    """KL(N(mu, exp(logvar)) || N(0, I)), summed over latent dims, averaged over the batch.
+
+    free_bits > 0 (Kingma et al. 2016, "Improved variational inference with inverse autoregressive
+    flow") stops penalising a latent dimension once its batch-mean KL is below that many nats: the
+    posterior then has no reason to collapse onto the prior, which is what makes prior samples decode
+    into paths as different as the goals seen in training.
+    """
+    per_dim = (0.5 * (mu.pow(2) + logvar.exp() - 1.0 - logvar)).mean(dim=0)
+    if free_bits > 0:
+        per_dim = per_dim.clamp(min=free_bits)
+    return per_dim.sum()

@@ -23,12 +23,19 @@ class Profile:
     max_test_samples: int | None
     models: dict[str, dict[str, Any]] = field(default_factory=dict)  # constructor kwargs per model name
     data: dict[str, dict[str, Any]] = field(default_factory=dict)  # TrainingData kwargs per model name
+    model_epochs: dict[str, int] = field(default_factory=dict)  # per-model epochs, overriding `epochs`
+    lr_schedule: str = "constant"  # see hybridnav.train.trainer.lr_at
+    neighbour_run: int = 1  # local models: runs of consecutive samples per shuffle unit
+    image_size: tuple[int, int] = (128, 96)  # (width, height) local models read the frames at
 
     def model_kwargs(self, model: str) -> dict[str, Any]:
         return dict(self.models.get(model, {}))
 
     def data_kwargs(self, model: str) -> dict[str, Any]:
         return dict(self.data.get(model, {}))
+
+    def epochs_for(self, model: str) -> int:
+        return int(self.model_epochs.get(model, self.epochs))
 
 
 PROFILES: dict[str, Profile] = {
@@ -54,6 +61,31 @@ PROFILES: dict[str, Profile] = {
 PROFILES["small"] = Profile(
     "small", epochs=4, batch_size=16, lr=1e-3, max_train_samples=512, max_test_samples=128,
     models=PROFILES["quick"].models, data={"gbpm": {"tile": 64, "tiles_per_epoch": 128}},
+)
+
+# `hybridnav reproduce --plan cpu`: models that learn within an hour on 2 CPU cores, data, tables and
+# closed loop included (docs/reproducing.md has the measured stage times and what each choice buys).
+# - 64×48 frames: the trunk is most of a training step, and at 128×96 it costs 2.5–3× as much; GNM's
+#   own configs already train at 85×64.
+# - width 0.5 encoders and the calibrated GNM sizes (last_channel 256, encodings 128), which reached
+#   95% far/close on this CPU in 8 epochs at lr 1e-3.
+# - lr 1e-3 with a cosine schedule: the constant rate made GNM's test loss jump mid-run.
+# - batches of runs of 8 consecutive samples, so a batch encodes about 75 distinct frames, not ~200.
+# - LBPM: the goal stacked with the current view in the posterior (ViKiNG's q(z | o_w, o_t)), BEV layers
+#   with GroupNorm, depth supervised from the simulator's depth images. See models/lbpm.py for why.
+_CPU_SIZES = {"width_mult": 0.5, "image_width": 64, "image_height": 48}
+PROFILES["cpu"] = Profile(
+    "cpu", epochs=5, batch_size=32, lr=1e-3, max_train_samples=None, max_test_samples=1024,
+    lr_schedule="cosine", neighbour_run=8, image_size=(64, 48),
+    models={
+        "gnm": {**_CPU_SIZES, "last_channel": 256, "obs_encoding_size": 128, "goal_encoding_size": 128},
+        "viking": {**_CPU_SIZES, "last_channel": 256, "encoding_size": 128, "latent_dim": 16, "hidden_size": 128},
+        "lbpm": {**_CPU_SIZES, "depth_mult": 0.5, "bev_channels": 32, "lift_channels": 64, "fuse_channels": 64,
+                 "embed_dim": 128, "latent_dim": 16, "depth_supervision": True, "goal_encoder": "stacked"},
+        "gbpm": {"base_width": 16, "depth": 4},
+    },
+    model_epochs={"gnm": 8, "viking": 6, "lbpm": 5, "gbpm": 20},
+    data={"gbpm": {"tile": 128, "tiles_per_epoch": 128}},
 )
 
 

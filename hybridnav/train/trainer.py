@@ -27,6 +27,8 @@ from hybridnav.progress import bar
 from hybridnav.train.checkpoint import (
     has_checkpoint, load_training_state, load_weights, read_config, save_checkpoint,
 )
+from hybridnav.train.curves import write_curves
+from hybridnav.train.schedule import LR_SCHEDULES, lr_at
 
 Batch = dict[str, Any]
 Evaluate = Callable[[nn.Module, "TrainingData", torch.device], dict[str, float]]
@@ -107,8 +109,11 @@ def _batch_len(batch: Batch) -> int:
     return int(first.shape[0])
 
 
-def _hyper(model_name: str, lr: float, batch_size: int, seed: int, bf16: bool) -> dict[str, Any]:
-    return {"model_name": model_name, "lr": lr, "batch_size": batch_size, "seed": seed, "bf16": bf16}
+def _hyper(model_name: str, lr: float, batch_size: int, seed: int, bf16: bool, lr_schedule: str) -> dict[str, Any]:
+    hyper = {"model_name": model_name, "lr": lr, "batch_size": batch_size, "seed": seed, "bf16": bf16}
+    if lr_schedule != "constant":  # absent means constant, so checkpoints from before schedules still resume
+        hyper["lr_schedule"] = lr_schedule
+    return hyper
 
 
 def _resume(model: nn.Module, optimizer: torch.optim.Optimizer, out: Path, kind: str,
@@ -138,7 +143,7 @@ def _resume(model: nn.Module, optimizer: torch.optim.Optimizer, out: Path, kind:
 def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name: str, kind: str = "local_model",
         epochs: int = 30, lr: float = 5e-4, batch_size: int = 32, seed: int = 0, device: str = "auto",
         evaluate: Evaluate | None = None, resume: bool = True, bf16: bool = False,
-        channels_last: bool = False) -> list[dict[str, Any]]:
+        channels_last: bool = False, lr_schedule: str = "constant") -> list[dict[str, Any]]:
     """Train with Adam (the paper's lr 5e-4, batch 32, 30 epochs), checkpointing every epoch.
 
     kind/model_name say how load_model rebuilds the model: a registry kind and name
@@ -150,6 +155,8 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise HybridnavError(f"fit: epochs ({epochs}), batch size ({batch_size}) and lr ({lr}) must be positive")
+    if lr_schedule not in LR_SCHEDULES:
+        raise HybridnavError(f"fit: unknown lr schedule '{lr_schedule}'; schedules: {', '.join(LR_SCHEDULES)}")
     dev = resolve_device(device)
     if dev.type == "cuda":
         torch.backends.cudnn.deterministic = True
@@ -160,7 +167,7 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
         model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     # Data that can order batches in more than one way says how (LocalTrainingData.sampling).
-    hyper = {**_hyper(model_name, lr, batch_size, seed, bf16), **getattr(data, "sampling", dict)()}
+    hyper = {**_hyper(model_name, lr, batch_size, seed, bf16, lr_schedule), **getattr(data, "sampling", dict)()}
     start, history = 0, []
     if resume and has_checkpoint(out):
         start, history = _resume(model, optimizer, out, kind, hyper)
@@ -178,6 +185,8 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
         progress = bar(f"{model_name} epoch {epoch + 1}/{epochs}", total=n_batches, unit="batch")
         try:
             for batch in data.train_batches(epoch, batch_size, seed):
+                for group in optimizer.param_groups:
+                    group["lr"] = lr_at(lr_schedule, lr, epoch * n_batches + steps, epochs * n_batches)
                 with autocast_context(dev, bf16):
                     loss, parts = model.loss(to_device(batch, dev, channels_last))
                 value = float(loss.detach())
@@ -194,7 +203,8 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
                 progress.set_postfix(loss=f"{sums['loss'] / steps:.4g}")
         finally:
             progress.close()
-        record: dict[str, Any] = {"epoch": epoch + 1, "train_seconds": time.perf_counter() - t0}
+        record: dict[str, Any] = {"epoch": epoch + 1, "train_seconds": time.perf_counter() - t0,
+                                  "lr_end": optimizer.param_groups[0]["lr"]}
         record.update({f"train_{k}": v / max(steps, 1) for k, v in sums.items()})
         record.update(evaluate_loss(model, data, dev, batch_size, bf16, channels_last))
         if evaluate is not None:
@@ -205,6 +215,7 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
         save_checkpoint(out, model, model_name, kind, optimizer=optimizer,
                         trainer={**hyper, "settings": sorted(hyper), "epoch": epoch + 1, "epochs": epochs, "history": history},
                         tag=f"epoch_{epoch + 1:04d}")
+        write_curves(out, history, f"{model_name} ({out})")
         print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items()))
     model.eval()
     return history

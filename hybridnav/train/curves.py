@@ -1,0 +1,95 @@
+"""Training curves beside each checkpoint: curves.csv, curves.png and curves.rrd, rewritten every epoch.
+
+The viewer is rerun (curves.rrd: `rerun runs/cpu/lbpm/curves.rrd`), not TensorBoard: rerun is already a
+dependency for the closed-loop recordings, so one viewer shows both, and TensorBoard's event writer
+would add the tensorboard package to every install. All three files are rebuilt from the whole
+history each epoch, so a resumed run writes exactly what an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from hybridnav.data.files import atomic_write
+
+CSV_NAME, PNG_NAME, RRD_NAME = "curves.csv", "curves.png", "curves.rrd"
+# Per-epoch metrics that are not losses: accuracies and errors, drawn in their own panel.
+_METRIC_PREFIXES = ("test_le", "test_far_close", "test_mae", "test_spearman", "test_iou", "test_auc")
+
+
+def _numeric(history: Sequence[dict[str, Any]]) -> list[str]:
+    keys: list[str] = []
+    for row in history:
+        for key, value in row.items():
+            if key not in keys and key != "epoch" and isinstance(value, (int, float)) and not isinstance(value, bool):
+                keys.append(key)
+    return keys
+
+
+def _is_metric(key: str) -> bool:
+    return key.startswith(_METRIC_PREFIXES)
+
+
+def write_curves(out_dir: str | Path, history: Sequence[dict[str, Any]], title: str) -> None:
+    """Write the three curve files for `history` (one dict per epoch, as fit() keeps it)."""
+    out = Path(out_dir)
+    keys = _numeric(history)
+    _write_csv(out / CSV_NAME, history, keys)
+    _write_png(out / PNG_NAME, history, keys, title)
+    _write_rrd(out / RRD_NAME, history, keys, title)
+
+
+def _write_csv(path: Path, history: Sequence[dict[str, Any]], keys: list[str]) -> None:
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(["epoch", *keys])
+            for row in history:
+                writer.writerow([row.get("epoch"), *(row.get(k, "") for k in keys)])
+
+    atomic_write(path, write)
+
+
+def _write_png(path: Path, history: Sequence[dict[str, Any]], keys: list[str], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    losses = [k for k in keys if (k.startswith(("train_", "test_")) and not _is_metric(k)
+                                  and not k.endswith("seconds"))]
+    metrics = [k for k in keys if _is_metric(k)]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    epochs = [row.get("epoch") for row in history]
+    for ax, group, label in ((axes[0], losses, "loss (log scale)"), (axes[1], metrics, "test metric")):
+        for key in group:
+            values = [row.get(key, math.nan) for row in history]
+            ax.plot(epochs, values, marker="o", ls="--" if key.startswith("train_") else "-", label=key)
+        ax.set_xlabel("epoch")
+        ax.set_ylabel(label)
+        if group:
+            ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    if losses and all(row.get(k, 1.0) > 0 for row in history for k in losses if isinstance(row.get(k), float)):
+        axes[0].set_yscale("log")
+    fig.suptitle(title)
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+    plt.close(fig)
+
+
+def _write_rrd(path: Path, history: Sequence[dict[str, Any]], keys: list[str], title: str) -> None:
+    import rerun as rr
+
+    rec = rr.RecordingStream("hybridnav-training", recording_id=title)
+    for row in history:
+        rec.set_time("epoch", sequence=int(row["epoch"]))
+        for key in keys:
+            value = row.get(key)
+            if isinstance(value, (int, float)) and math.isfinite(value):
+                rec.log(f"{'metrics' if _is_metric(key) else 'loss'}/{key}", rr.Scalars(float(value)))
+    atomic_write(path, lambda tmp: rec.save(str(tmp)))
