@@ -18,8 +18,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from eval.store import ResultStore  # noqa: E402
-from eval.sweep import run_sweep  # noqa: E402
+from hybridnav.eval.store import ResultStore  # noqa: E402
+from hybridnav.eval.sweep import run_sweep  # noqa: E402
 
 CONFIG = """
 [experiment]

@@ -6,7 +6,7 @@ Three LBPM figures:
 - cached: a sliding window as on the robot (each step brings one new current frame, the oldest
   context frame leaves, the goal stays), frames keyed by their timestamp ids;
 - cached, pixel digest: the same, but without ids, so frames are keyed by hashing their pixels.
-GNM (baselines.gnm:GNM) is timed on the same frames when it is importable.
+GNM (hybridnav.baselines.gnm:GNM) is timed on the same frames when it is importable.
 
     .venv/bin/python benchmarks/bench_inference.py [--steps 30] [--threads 2] [--bf16]
 
@@ -81,7 +81,7 @@ def main() -> None:
             rows.append(("LBPM cached, bf16 autocast", median_ms(cached, args.steps)))
             rows.append(("LBPM cold, bf16 autocast", median_ms(cold, args.steps)))
     try:
-        from baselines.gnm import GNM
+        from hybridnav.baselines.gnm import GNM
     except ImportError as exc:
         print(f"GNM not importable ({exc}); LBPM figures only")
     else:

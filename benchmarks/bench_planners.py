@@ -19,8 +19,8 @@ import numpy as np
 
 from hybridnav.registry import create
 from hybridnav.types import RasterMap
-from planners.costmap import CostTransform
-from planners.grid import GridAStarPlanner
+from hybridnav.planners.costmap import CostTransform
+from hybridnav.planners.grid import GridAStarPlanner
 
 OMPL = ["ompl-rrtstar", "ompl-informed-rrtstar", "ompl-bitstar", "ompl-prmstar", "ompl-fmtstar", "ompl-rrtconnect"]
 

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import torch
 
-from eval.experiment import AgentSpec
+from hybridnav.eval.experiment import AgentSpec
 from hybridnav.errors import HybridnavError
 from hybridnav.geometry import robot_to_world
 from hybridnav.interfaces import SelectionContext, World
@@ -36,7 +36,7 @@ NO_ROUTE_RETRY_S = 2.0  # while the planner finds no route, ask again this often
 
 def cost_from_probability(prob: RasterMap, spec: AgentSpec) -> RasterMap:
     """The planners' cost map (cost per metre, inf lethal, inflated by the robot's radius)."""
-    from planners.costmap import CostTransform, inflate
+    from hybridnav.planners.costmap import CostTransform, inflate
 
     cost = CostTransform(spec.cost_weight, spec.p_lethal)(prob, f"agent '{spec.name}' global map")
     return inflate(cost, spec.robot_radius_m) if spec.robot_radius_m > 0 else cost

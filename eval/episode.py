@@ -25,10 +25,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from eval.agent import Agent
-from eval.experiment import AgentSpec, EpisodeTask, ScenarioSpec, import_plugins
-from eval.metrics import episode_metrics
-from eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
+from hybridnav.eval.agent import Agent
+from hybridnav.eval.experiment import AgentSpec, EpisodeTask, ScenarioSpec, import_plugins
+from hybridnav.eval.metrics import episode_metrics
+from hybridnav.eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
 from hybridnav.interfaces import World
 from hybridnav.seeding import seed_everything
 
@@ -226,7 +226,7 @@ def _run_task(task: EpisodeTask, result: dict[str, Any]) -> None:
     seed_everything(derive_seed("run", task.agent.name, task.scenario.name, task.seed))
     recorder = None
     if task.record_path:
-        from eval.recording import EpisodeRecorder
+        from hybridnav.eval.recording import EpisodeRecorder
 
         recorder = EpisodeRecorder(task.record_path, f"{task.agent.name} / {task.scenario.name} / {task.seed}")
     metrics, traj = run_episode(world, agent, plan, task.scenario,

@@ -16,8 +16,8 @@ from contextlib import contextmanager
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from eval.episode import run_task
-from eval.experiment import EpisodeTask
+from hybridnav.eval.episode import run_task
+from hybridnav.eval.experiment import EpisodeTask
 from hybridnav.errors import HybridnavError
 
 OnResult = Callable[[EpisodeTask, dict[str, Any]], None]

@@ -71,7 +71,7 @@ class AgentSpec:
     context_spacing_s: float = 0.25  # the training data's frame spacing (RECON's 4 Hz)
     replan_distance_m: float = 3.0
     planning_time_s: float = 0.5
-    cost_weight: float = 1.0  # cost per metre = 1 + w·(−log p), see planners.costmap
+    cost_weight: float = 1.0  # cost per metre = 1 + w·(−log p), see hybridnav.planners.costmap
     p_lethal: float = 0.05
     robot_radius_m: float = 0.3  # lethal inflation of the planner's cost map
     goal_image: bool = False  # give the local model the camera view at each goal (GNM needs one)

@@ -35,7 +35,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from eval.stats import bootstrap_ci
+from hybridnav.eval.stats import bootstrap_ci
 from hybridnav.data.samples import SampleIndex
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import Trajectory

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from eval.experiment import DIFFICULTY_BANDS
-from eval.stats import bootstrap_ci, wilson_interval
-from eval.store import EpisodeRow, ResultStore
+from hybridnav.eval.experiment import DIFFICULTY_BANDS
+from hybridnav.eval.stats import bootstrap_ci, wilson_interval
+from hybridnav.eval.store import EpisodeRow, ResultStore
 from hybridnav.errors import HybridnavError
 
 DIFFICULTIES = list(DIFFICULTY_BANDS)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from eval.experiment import ScenarioSpec
+from hybridnav.eval.experiment import ScenarioSpec
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import GlobalPlanner, World
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from eval.experiment import EpisodeTask
+from hybridnav.eval.experiment import EpisodeTask
 from hybridnav.errors import HybridnavError
 
 STORE_NAME = "results.sqlite"

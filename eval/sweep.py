@@ -11,10 +11,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from eval.episode import world_key
-from eval.executors import EXECUTORS, make_executor
-from eval.experiment import EpisodeTask, Experiment, load_experiment
-from eval.store import ResultStore
+from hybridnav.eval.episode import world_key
+from hybridnav.eval.executors import EXECUTORS, make_executor
+from hybridnav.eval.experiment import EpisodeTask, Experiment, load_experiment
+from hybridnav.eval.store import ResultStore
 from hybridnav.errors import HybridnavError
 from hybridnav.progress import bar
 

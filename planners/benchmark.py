@@ -25,10 +25,10 @@ from hybridnav.errors import HybridnavError
 from hybridnav.progress import bar
 from hybridnav.registry import create, get
 from hybridnav.types import RasterMap
-from planners.costmap import CostTransform, cost_from_true_cost
-from planners.grid import GridAStarPlanner
-from planners.ompl_benchmark_db import STATUS_NAMES, BenchmarkDB
-from planners.route_metrics import RouteEvaluator
+from hybridnav.planners.costmap import CostTransform, cost_from_true_cost
+from hybridnav.planners.grid import GridAStarPlanner
+from hybridnav.planners.ompl_benchmark_db import STATUS_NAMES, BenchmarkDB
+from hybridnav.planners.route_metrics import RouteEvaluator
 
 DEFAULT_PLANNERS = ["grid-astar", "ompl-rrtstar", "ompl-informed-rrtstar", "ompl-bitstar", "ompl-prmstar",
                     "ompl-fmtstar", "ompl-rrtconnect"]

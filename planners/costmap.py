@@ -133,7 +133,7 @@ class CostField:
             raise HybridnavError(f"{where}: cost map must be a non-empty 2-D array, got shape {data.shape}")
         if np.isnan(data).any() or (data < 0).any():
             raise HybridnavError(f"{where}: cost map has NaN or negative cells; costs must be >= 0 "
-                                 "with np.inf for lethal (build it with planners.costmap.CostTransform)")
+                                 "with np.inf for lethal (build it with hybridnav.planners.costmap.CostTransform)")
         self.map = cost
         self.data = data
         self.lethal = ~np.isfinite(data)

@@ -24,7 +24,7 @@ import numpy as np
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import GlobalPlanner
 from hybridnav.types import RasterMap, Route
-from planners.costmap import CostField
+from hybridnav.planners.costmap import CostField
 
 CLOSED = -2
 _DR = np.array([-1, 1, 0, 0, -1, -1, 1, 1], dtype=np.int64)

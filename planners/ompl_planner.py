@@ -9,7 +9,7 @@ Objective: the cost integral ∫ c(s) ds along the route plus `length_weight`·l
 Python overrides on that class are never called and the route silently becomes the shortest path.
 Folding the length term into `motionCost` equals OMPL's MultiOptimizationObjective with weights
 (1, length_weight) at half the Python callbacks. The integral is exact for the piecewise-constant
-map (see planners.costmap.CostField). The admissible heuristic (cheapest cost per metre ×
+map (see hybridnav.planners.costmap.CostField). The admissible heuristic (cheapest cost per metre ×
 Euclidean distance) feeds the informed planners' pruning.
 
 After solving, the path is shortened with OMPL's `partialShortcutPath`, which only accepts
@@ -39,7 +39,7 @@ from hybridnav.errors import HybridnavError
 from hybridnav.geometry import path_length
 from hybridnav.interfaces import GlobalPlanner
 from hybridnav.types import RasterMap, Route
-from planners.costmap import CostField, segment_integral
+from hybridnav.planners.costmap import CostField, segment_integral
 
 ou.setLogLevel(ou.LOG_NONE)  # failures come back as Route reasons; OMPL's console chatter is noise
 _seeded: list[int] = []

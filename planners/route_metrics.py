@@ -20,7 +20,7 @@ import numpy as np
 
 from hybridnav.geometry import path_length
 from hybridnav.types import RasterMap
-from planners.costmap import CostField, lethal_distance
+from hybridnav.planners.costmap import CostField, lethal_distance
 
 
 @dataclass(frozen=True)

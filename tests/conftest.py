@@ -1,9 +1,18 @@
 """Suite-wide settings."""
 
+import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import torch
+
+# The repository root holds eval/, planners/ and baselines/, which install as hybridnav.eval,
+# hybridnav.planners and hybridnav.baselines. `python -m pytest` puts the root on sys.path, where
+# `import eval` would quietly work and `import hybridnav` would bypass the install; the tests import
+# what was installed, nothing else.
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT]
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.gnm import GNM, actions_from_raw
-from baselines.viking import ViKiNG
+from hybridnav.baselines.gnm import GNM, actions_from_raw
+from hybridnav.baselines.viking import ViKiNG
 from hybridnav.data.recon import record_to_trajectories
 from hybridnav.data.samples import SampleIndex
 from hybridnav.data.synthetic import drive, synthetic_record

@@ -5,9 +5,9 @@ import pytest
 
 from hybridnav.errors import HybridnavError
 from hybridnav.types import GeoReference, RasterMap
-from planners.costmap import (NAV2_INSCRIBED, NAV2_LETHAL, NAV2_UNKNOWN, CostField, CostTransform,
+from hybridnav.planners.costmap import (NAV2_INSCRIBED, NAV2_LETHAL, NAV2_UNKNOWN, CostField, CostTransform,
                               cost_from_true_cost, inflate, load_nav2, nav2_to_cost, save_nav2)
-from planners.route_metrics import RouteEvaluator, smoothness
+from hybridnav.planners.route_metrics import RouteEvaluator, smoothness
 
 
 def _raster(data, res=1.0, x_min=0.0, y_max=None):

@@ -7,10 +7,10 @@ import pytest
 import torch
 
 import test_eval_fakes as fakes
-from eval.agent import Agent, point_to_polyline
-from eval.episode import run_episode
-from eval.experiment import AgentSpec, ScenarioSpec
-from eval.scenarios import EpisodePlan
+from hybridnav.eval.agent import Agent, point_to_polyline
+from hybridnav.eval.episode import run_episode
+from hybridnav.eval.experiment import AgentSpec, ScenarioSpec
+from hybridnav.eval.scenarios import EpisodePlan
 from hybridnav.config import ComponentSpec
 from hybridnav.interfaces import GlobalPlanner
 from hybridnav.registry import register

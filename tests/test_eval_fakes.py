@@ -164,7 +164,7 @@ class Grid(GlobalPlanner):
     """The real grid optimum, with a switch to make it fail on purpose."""
 
     def __init__(self, fail: bool = False) -> None:
-        from planners.grid import GridAStarPlanner
+        from hybridnav.planners.grid import GridAStarPlanner
 
         self.fail = fail
         self.exact = GridAStarPlanner()

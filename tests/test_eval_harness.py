@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 import test_eval_fakes as fakes
-from eval.experiment import load_experiment
-from eval.metrics import displacement, episode_metrics, spl
-from eval.report import write_report
-from eval.store import ResultStore
-from eval.sweep import run_sweep
+from hybridnav.eval.experiment import load_experiment
+from hybridnav.eval.metrics import displacement, episode_metrics, spl
+from hybridnav.eval.report import write_report
+from hybridnav.eval.store import ResultStore
+from hybridnav.eval.sweep import run_sweep
 from hybridnav.errors import HybridnavError
 
 ROOT = Path(__file__).resolve().parents[1]

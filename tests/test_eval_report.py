@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from eval.experiment import AgentSpec, EpisodeTask, ScenarioSpec
-from eval.report import write_report
-from eval.stats import wilson_interval
-from eval.store import ResultStore
+from hybridnav.eval.experiment import AgentSpec, EpisodeTask, ScenarioSpec
+from hybridnav.eval.report import write_report
+from hybridnav.eval.stats import wilson_interval
+from hybridnav.eval.store import ResultStore
 from hybridnav.config import ComponentSpec
 from hybridnav.errors import HybridnavError
 

@@ -11,7 +11,7 @@ import pytest
 import torch
 from torch import nn
 
-from eval.offline import FarClosePairs, cluster_share, far_close_correct, parse_models, run_offline, within
+from hybridnav.eval.offline import FarClosePairs, cluster_share, far_close_correct, parse_models, run_offline, within
 from hybridnav import registry
 from hybridnav.cli.main import main
 from hybridnav.errors import HybridnavError

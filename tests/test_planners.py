@@ -7,9 +7,9 @@ import pytest
 
 from hybridnav.registry import create
 from hybridnav.types import RasterMap
-from planners.costmap import CostTransform
-from planners.grid import GridAStarPlanner
-from planners.route_metrics import RouteEvaluator
+from hybridnav.planners.costmap import CostTransform
+from hybridnav.planners.grid import GridAStarPlanner
+from hybridnav.planners.route_metrics import RouteEvaluator
 
 OMPL_NAMES = ["ompl-rrtstar", "ompl-informed-rrtstar", "ompl-bitstar", "ompl-prmstar", "ompl-fmtstar",
               "ompl-rrtconnect"]

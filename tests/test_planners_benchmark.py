@@ -5,7 +5,7 @@ import pytest
 from ompl.tools import readBenchmarkLog
 
 from hybridnav.cli.main import main
-from planners.ompl_benchmark_db import RUN_PROPERTIES, STATUS_NAMES, BenchmarkDB, column
+from hybridnav.planners.ompl_benchmark_db import RUN_PROPERTIES, STATUS_NAMES, BenchmarkDB, column
 
 # A minimal log in OMPL's benchmark log format, with every run property this benchmark writes.
 _LOG = """OMPL version 2.0.1
@@ -106,7 +106,7 @@ def test_unknown_planner_is_a_clear_error(tmp_path, capsys):
 
 def test_gbpm_map_branch(tmp_path, monkeypatch, capsys):
     """With a GBPM, routes are also planned on its map and still scored on the true one."""
-    import planners.benchmark as bench
+    import hybridnav.planners.benchmark as bench
     from hybridnav.models.gbpm import GBPM, GBPMGlobalModel
 
     monkeypatch.setattr(bench, "_load_gbpm",

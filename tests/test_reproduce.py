@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from eval.experiment import parse_experiment
+from hybridnav.eval.experiment import parse_experiment
 from hybridnav.cli.reproduce import PLANS, experiment_with_checkpoints
 
 

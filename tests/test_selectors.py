@@ -11,7 +11,7 @@ from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import SelectionContext
 from hybridnav.registry import create
 from hybridnav.types import Candidates, RasterMap, Route
-from planners.selectors import CorridorSelector, FusionSelector, HeuristicSelector, candidate_points, map_score
+from hybridnav.planners.selectors import CorridorSelector, FusionSelector, HeuristicSelector, candidate_points, map_score
 
 
 def fan(angles_deg: list[float], distance: list[float], step: float = 0.5, h: int = 5) -> Candidates:

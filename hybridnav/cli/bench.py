@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from planners.benchmark import DEFAULT_PLANNERS, BenchmarkConfig, run_benchmark
-from planners.costmap import CostTransform
+from hybridnav.planners.benchmark import DEFAULT_PLANNERS, BenchmarkConfig, run_benchmark
+from hybridnav.planners.costmap import CostTransform
 
 
 def run_planners(args: argparse.Namespace) -> int:

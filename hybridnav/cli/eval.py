@@ -6,7 +6,7 @@ import argparse
 import importlib
 
 # module in eval/ → it defines register(subparsers) for its verb
-EVAL_VERBS = ["eval.offline", "eval.sweep", "eval.report"]
+EVAL_VERBS = ["hybridnav.eval.offline", "hybridnav.eval.sweep", "hybridnav.eval.report"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -55,7 +55,7 @@ def _run(argv: list[str]) -> None:
 
 def experiment_with_checkpoints(name: str, out: Path) -> dict[str, Any]:
     """The plan's experiment with every learned model pointed at the checkpoint trained under `out`."""
-    doc = load_toml(files("eval") / "configs" / name)
+    doc = load_toml(files("hybridnav.eval") / "configs" / name)
     for agent in doc["agents"]:
         for key in ("local_model", "global_model"):
             table = agent.get(key)
@@ -67,9 +67,9 @@ def experiment_with_checkpoints(name: str, out: Path) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from eval.experiment import parse_experiment
-    from eval.report import write_report
-    from eval.sweep import run_sweep
+    from hybridnav.eval.experiment import parse_experiment
+    from hybridnav.eval.report import write_report
+    from hybridnav.eval.sweep import run_sweep
 
     plan = PLANS["quick" if args.quick else "paper"]
     out = Path(args.out).resolve()

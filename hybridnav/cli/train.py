@@ -93,7 +93,7 @@ def _main(args: argparse.Namespace) -> int:
         kind = "network"
     else:
         model, data = _local(args, profile)
-        from eval.offline import distance_metrics
+        from hybridnav.eval.offline import distance_metrics
 
         kind, evaluate = "local_model", distance_metrics
     print(f"training {args.model} ({profile.name} profile) on {args.data}; checkpoints in {args.out} "
