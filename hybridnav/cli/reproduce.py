@@ -63,7 +63,7 @@ def _run(argv: list[str]) -> None:
 
 def experiment_with_checkpoints(name: str, out: Path) -> dict[str, Any]:
     """The plan's experiment with every learned model pointed at the checkpoint trained under `out`."""
-    doc = load_toml(files("eval") / "configs" / name)
+    doc = load_toml(files("hybridnav.eval") / "configs" / name)
     for agent in doc["agents"]:
         for key in ("local_model", "global_model"):
             table = agent.get(key)
@@ -100,9 +100,9 @@ class StageLog:
 
 
 def run(args: argparse.Namespace) -> int:
-    from eval.experiment import parse_experiment
-    from eval.report import write_report
-    from eval.sweep import run_sweep
+    from hybridnav.eval.experiment import parse_experiment
+    from hybridnav.eval.report import write_report
+    from hybridnav.eval.sweep import run_sweep
 
     if args.quick and args.plan not in (None, "quick"):
         raise HybridnavError(f"--quick and --plan {args.plan} disagree; give one of them")
