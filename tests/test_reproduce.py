@@ -17,7 +17,10 @@ def test_every_learned_model_points_at_its_trained_checkpoint(plan, tmp_path):
     seen = set()
     for agent in doc["agents"]:
         local = agent["local_model"]
-        assert local["checkpoint"] == str(tmp_path / local["name"])
+        if local["name"] in ("viking", "gnm", "lbpm"):  # untrained planners (arc-fan) have no checkpoint
+            assert local["checkpoint"] == str(tmp_path / local["name"])
+        else:
+            assert "checkpoint" not in local
         seen.add(local["name"])
         glob = agent.get("global_model")
         if isinstance(glob, dict) and glob["name"] == "gbpm":

@@ -33,6 +33,7 @@ class Plan:
     world_size_m: float
     train_profile: str  # in hybridnav/train/profiles.py
     experiment: str  # file in eval/configs
+    explore_params: tuple[tuple[str, float], ...] = ()  # exploration-driver settings of `data generate`
 
 
 PLANS = {
@@ -43,8 +44,11 @@ PLANS = {
     # Under an hour on 2 CPU cores, with models that learn: 10 worlds × 4 recordings × 300 frames
     # (2 worlds, 8 recordings held out by the split), the cpu training profile, and 30 episodes per
     # agent and scenario in worlds no recording was driven in.
+    # The driver picks goals 2–6 m away, so recordings turn often: a robot that only follows long
+    # smooth paths gives futures its observation already predicts, and then the latent, and the
+    # candidates drawn from its prior, have nothing to vary (docs/reproducing.md).
     "cpu": Plan(worlds=10, steps=300, trajectories_per_world=4, world_size_m=120, train_profile="cpu",
-                experiment="reproduce-cpu.toml"),
+                experiment="reproduce-cpu.toml", explore_params=(("goal_min", 2.0), ("goal_max", 6.0))),
     # The paper's training settings (30 epochs, batch 32) on a RECON-sized share of generated data,
     # and the closed-loop sweep with many more trials than the paper's 5 per cell. Hours on a GPU.
     "paper": Plan(worlds=20, steps=600, trajectories_per_world=5, world_size_m=200, train_profile="paper",
@@ -90,8 +94,13 @@ class StageLog:
         entry = self.doc["stages"].setdefault(stage, {"wall_s": 0.0, "runs": 0})
         entry["wall_s"] = round(entry["wall_s"] + time.perf_counter() - start, 1)
         entry["runs"] += 1
+        entry["done"] = True
         self.save()
         return result
+
+    def done(self, stage: str) -> bool:
+        """Whether an earlier run finished `stage` (for stages that are not resumable inside)."""
+        return bool(self.doc["stages"].get(stage, {}).get("done"))
 
     def save(self, **extra: Any) -> None:
         self.doc.update(extra)
@@ -117,14 +126,18 @@ def run(args: argparse.Namespace) -> int:
     log.run("data", lambda: _run(
         ["data", "generate", "--out", str(data), "--worlds", str(plan.worlds), "--steps", str(plan.steps),
          "--seed", str(args.seed), "--trajectories-per-world", str(plan.trajectories_per_world),
-         "--world-param", f"size_m={plan.world_size_m}"]))
+         "--world-param", f"size_m={plan.world_size_m}",
+         *[a for key, value in plan.explore_params for a in ("--explore-param", f"{key}={value}")]]))
     for model in (*LOCAL_MODELS, "gbpm"):
         log.run(f"train {model}", lambda model=model: _run(
             ["train", model, "--data", str(data), "--out", str(out / model), "--seed", str(args.seed),
              "--device", args.device, "--profile", plan.train_profile]))
-    log.run("table1", lambda: _run(
-        ["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
-         "--device", args.device, "--models", *[f"{m}={out / m}" for m in LOCAL_MODELS]]))
+    if log.done("table1"):
+        print(f"\nTable I: kept from an earlier run ({out / 'table1' / 'table1.md'})", flush=True)
+    else:
+        log.run("table1", lambda: _run(
+            ["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
+             "--device", args.device, "--models", *[f"{m}={out / m}" for m in LOCAL_MODELS]]))
     print(f"\n$ hybridnav eval run {label} --out {out / 'closed-loop'} --workers {args.workers}", flush=True)
     summary = log.run("closed loop", lambda: run_sweep(experiment, out / "closed-loop", args.executor,
                                                        args.workers, args.record))

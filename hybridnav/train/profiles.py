@@ -81,10 +81,11 @@ PROFILES["cpu"] = Profile(
         "gnm": {**_CPU_SIZES, "last_channel": 256, "obs_encoding_size": 128, "goal_encoding_size": 128},
         "viking": {**_CPU_SIZES, "last_channel": 256, "encoding_size": 128, "latent_dim": 16, "hidden_size": 128},
         "lbpm": {**_CPU_SIZES, "depth_mult": 0.5, "bev_channels": 32, "lift_channels": 64, "fuse_channels": 64,
-                 "embed_dim": 128, "latent_dim": 16, "depth_supervision": True, "goal_encoder": "stacked"},
+                 "embed_dim": 128, "latent_dim": 16, "depth_supervision": True, "goal_encoder": "stacked",
+                 "free_bits": 0.1},
         "gbpm": {"base_width": 16, "depth": 4},
     },
-    model_epochs={"gnm": 8, "viking": 6, "lbpm": 5, "gbpm": 20},
+    model_epochs={"gnm": 5, "viking": 4, "lbpm": 5, "gbpm": 15},
     data={"gbpm": {"tile": 128, "tiles_per_epoch": 128}},
 )
 

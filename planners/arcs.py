@@ -1,0 +1,43 @@
+"""`arc-fan`: K constant-curvature arcs fanned around the heading, a local planner with no training.
+
+It is a classical lattice planner's candidate set, blind to the camera. With a map-aware selector
+it is the floor a learned local model must beat: if LBPM's candidates do no better than these arcs
+on the same global map, the learned part has not earned its place.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hybridnav.errors import HybridnavError
+from hybridnav.types import Candidates
+
+RECORD_DT = 0.25  # s per temporal-distance step (the 4 Hz the learned models are trained at)
+
+
+class ArcFan:
+    context_size = 0  # looks at no frames
+
+    def __init__(self, horizon: int = 5, spacing_m: float = 0.5, max_curvature: float = 0.8,
+                 speed: float = 1.0) -> None:
+        if horizon < 1 or not spacing_m > 0 or not max_curvature >= 0 or not speed > 0:
+            raise HybridnavError(f"local_model 'arc-fan': need horizon >= 1, spacing_m > 0, max_curvature >= 0 and "
+                                 f"speed > 0; got {horizon}, {spacing_m}, {max_curvature}, {speed}")
+        self.horizon, self.spacing_m, self.max_curvature, self.speed = horizon, spacing_m, max_curvature, speed
+
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, **_: Any) -> Candidates:
+        if num_candidates < 1:
+            raise HybridnavError(f"arc-fan.propose: num_candidates must be >= 1, got {num_candidates}")
+        kappa = np.linspace(-self.max_curvature, self.max_curvature, num_candidates)[:, None]
+        s = self.spacing_m * np.arange(1, self.horizon + 1)[None, :]  # arc length at each waypoint
+        theta = kappa * s
+        straight = np.abs(kappa) < 1e-9
+        safe = np.where(straight, 1.0, kappa)
+        x = np.where(straight, s, np.sin(theta) / safe)
+        y = np.where(straight, 0.0, (1.0 - np.cos(theta)) / safe)
+        waypoints = np.stack([x, y, np.cos(theta), np.sin(theta)], axis=-1)
+        # Temporal distance: steps to the arc's end at `speed`; every arc is equally long.
+        distance = np.full(num_candidates, s[0, -1] / (self.speed * RECORD_DT))
+        return Candidates(waypoints, distance, waypoints[:, -1, :2].copy())
