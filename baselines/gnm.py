@@ -17,6 +17,7 @@ choice the selector does not have), its gnss_offset is NaN (not predicted), and 
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Sequence
 from typing import Any
 
 import numpy as np
@@ -26,13 +27,13 @@ from torch import nn
 
 from hybridnav.data.batch import gather
 from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import LocalModel
+from hybridnav.interfaces import LearnedLocalModel, LocalScene
 from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames, waypoint_targets
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.types import Candidates
 
 
-class GNM(nn.Module, LocalModel):
+class GNM(nn.Module, LearnedLocalModel):
     """Stacked-frame goal-conditioned distance and action model."""
 
     def __init__(self, context_size: int = 5, horizon: int = 5, width_mult: float = 1.0, last_channel: int = 1280,
@@ -90,8 +91,11 @@ class GNM(nn.Module, LocalModel):
         return self(*self._inputs(batch))[0]
 
     @torch.no_grad()
-    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int) -> Candidates:
-        """One deterministic candidate toward the goal image (see the module docstring for why one)."""
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None,
+                scene: LocalScene | None = None) -> Candidates:
+        """One deterministic candidate toward the goal image (see the module docstring for why one).
+        Frame ids and the scene go unused: GNM caches nothing and reads only the frames."""
         if goal is None:
             raise HybridnavError("gnm: goal=None asks for exploration, which GNM does not have (it needs a goal "
                                  "image); give it a goal image, or use lbpm/viking for exploration")

@@ -19,6 +19,7 @@ The overhead-map heuristic of ViKiNG's planner is the `heuristic` selector in pl
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Sequence
 from typing import Any
 
 import numpy as np
@@ -27,14 +28,14 @@ import torch.nn.functional as F
 from torch import nn
 
 from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import LocalModel
+from hybridnav.interfaces import LearnedLocalModel, LocalScene
 from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames, waypoint_targets
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
 from hybridnav.types import Candidates
 
 
-class ViKiNG(nn.Module, LocalModel):
+class ViKiNG(nn.Module, LearnedLocalModel):
     """Current view + latent goal → temporal distance, waypoints, GNSS offset."""
 
     context_size = 0  # ViKiNG sees only the current observation
@@ -106,10 +107,13 @@ class ViKiNG(nn.Module, LocalModel):
         return propose_frames(image, 1, self.image_width, self.image_height, who, device)
 
     @torch.no_grad()
-    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int) -> Candidates:
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None,
+                scene: LocalScene | None = None) -> Candidates:
         """K candidates: prior samples when goal is None (exploration), else the posterior mean first and
         K−1 posterior samples. `context` is ignored: ViKiNG conditions on the current view only.
-        Sampling uses the global torch RNG, so seed_everything(seed) makes it repeatable."""
+        Sampling uses the global torch RNG, so seed_everything(seed) makes it repeatable. Frame ids and
+        the scene go unused: one frame per call leaves nothing worth caching."""
         if num_candidates < 1:
             raise HybridnavError(f"viking.propose: num_candidates must be >= 1, got {num_candidates}")
         device = next(self.parameters()).device

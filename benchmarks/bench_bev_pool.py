@@ -24,7 +24,7 @@ import torch
 
 from hybridnav.bev.grid import BEVGrid, DepthBins, feature_camera, level_camera_to_robot
 from hybridnav.bev.pooling import bev_pool, bev_pool_naive, pool_plan
-from hybridnav.sim.camera import FrontCameraSpec
+from hybridnav.camera import FrontCameraSpec
 from hybridnav.types import CameraModel
 
 

@@ -25,11 +25,13 @@ from typing import Any
 import cv2
 import numpy as np
 
-from hybridnav.eval.agent import Agent
+from hybridnav.eval.agent import Agent, build_agent
 from hybridnav.eval.experiment import AgentSpec, EpisodeTask, ScenarioSpec, import_plugins
 from hybridnav.eval.metrics import episode_metrics
 from hybridnav.eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
 from hybridnav.interfaces import World
+from hybridnav.nav.privileged import PrivilegedInputs
+from hybridnav.nav.stack import Mission, Robot
 from hybridnav.seeding import seed_everything
 
 TRAJECTORY_PERIOD_S = 0.5  # stored trajectories are downsampled to this spacing
@@ -54,23 +56,30 @@ def goal_views(world: World, plan: EpisodePlan, reset_seed: int) -> list[np.ndar
 
 def run_episode(world: World, agent: Agent, plan: EpisodePlan, scenario: ScenarioSpec, reset_seed: int,
                 recorder: Any = None) -> tuple[dict[str, Any], np.ndarray]:
-    """Drive one episode; returns (metrics, true trajectory (T, 4) as t, x, y, yaw)."""
+    """Drive one episode; returns (metrics, true trajectory (T, 4) as t, x, y, yaw).
+
+    The stack gets what a robot has; the world's truth reaches it only as PrivilegedInputs, and only
+    when one of its components asks for them (an oracle global model)."""
+    stack = agent.stack
     images = goal_views(world, plan, reset_seed) if agent.spec.goal_image else None
     obs, info = world.reset(seed=reset_seed, options={"start": tuple(float(v) for v in plan.start)})
-    agent.reset(world, plan.goals_latlon, obs, waypoint_radius=scenario.waypoint_radius_m, goal_images=images)
+    stack.reset(obs, Robot(world.camera, world.georef, float(world.dt)),
+                Mission(plan.goals_latlon, scenario.waypoint_radius_m, images),
+                overhead=world.overhead_map() if stack.needs_overhead else None,
+                privileged=PrivilegedInputs(world.cost_grid()) if stack.needs_privileged else None)
     if recorder is not None:
-        recorder.episode_start(world, agent, plan)
+        recorder.episode_start(world, stack, plan)
     dt = float(world.dt)
     pose = np.asarray(info.get("true_pose", obs.pose), dtype=np.float64)
     rows = [(float(info.get("time", obs.time)), *pose)]
     collisions, touching, reached, success = 0, False, 0, False
     final = len(plan.goals) - 1
     for _ in range(int(math.ceil(scenario.time_limit_s / dt - 1e-9))):
-        decisions_before = agent.decision_count
-        command = agent.act(obs)
+        decisions_before = stack.decision_count
+        command = stack.act(obs)
         if recorder is not None:
-            recorder.step(obs, pose, agent, agent.decision_count != decisions_before)
-        obs, info = world.step(command, render=agent.render_next(float(obs.time) + dt))
+            recorder.step(obs, pose, stack, stack.decision_count != decisions_before)
+        obs, info = world.step(command, render=stack.wants_image(float(obs.time) + dt))
         pose = np.asarray(info["true_pose"], dtype=np.float64)
         rows.append((float(info["time"]), *pose))
         hit = bool(info["collision"])
@@ -85,18 +94,17 @@ def run_episode(world: World, agent: Agent, plan: EpisodePlan, scenario: Scenari
             break
     traj = np.asarray(rows, dtype=np.float64)
     if recorder is not None:
-        recorder.step(obs, pose, agent, False)
+        recorder.step(obs, pose, stack, False)
         recorder.close()
+    timings = stack.timings
     metrics = episode_metrics(traj[:, 1:3], float(traj[-1, 0] - traj[0, 0]), success, collisions,
-                              plan.shortest_path_m, plan.goals[-1], agent.timings.inference_ms,
-                              agent.timings.planning_ms)
+                              plan.shortest_path_m, plan.goals[-1], timings.inference_ms, timings.planning_ms)
     metrics.update({
         "goal_distance_m": plan.goal_distance_m, "shortest_path_source": plan.shortest_path_source,
         "waypoints_reached": int(reached), "waypoints_total": int(final + 1),
-        "canopy_fraction": plan.canopy_fraction, "decisions": int(agent.decision_count),
-        "replans": int(agent.replans), "global_map_ms": agent.timings.global_map_ms,
-        "selection_ms_median": float(np.median(agent.timings.selection_ms)) if agent.timings.selection_ms
-        else float("nan"),
+        "canopy_fraction": plan.canopy_fraction, "decisions": int(stack.decision_count),
+        "replans": int(stack.replans), "global_map_ms": timings.global_map_ms,
+        "selection_ms_median": float(np.median(timings.selection_ms)) if timings.selection_ms else float("nan"),
         "random_init": bool(agent.random_init),
     })
     return metrics, traj
@@ -156,7 +164,7 @@ def agent_key(spec: AgentSpec) -> str:
 def _agent(spec: AgentSpec) -> Agent:
     def make() -> Agent:
         seed_everything(derive_seed("agent", agent_key(spec)))
-        return Agent(spec)
+        return build_agent(spec)
 
     return _lru_get(_agents, agent_key(spec), _CACHE_AGENTS, make)
 

@@ -44,6 +44,8 @@ from typing import Any
 
 from hybridnav.config import ComponentSpec, check_params, check_table, load_toml, parse_component
 from hybridnav.errors import HybridnavError
+from hybridnav.nav.config import STACK_KEYS, StackConfig
+from hybridnav.nav.stack import check_components
 
 # MuJoCo picks its GL backend when first imported, which loading a world component does: offscreen
 # EGL unless the user chose otherwise (sweep workers import this module first too).
@@ -54,9 +56,12 @@ DIFFICULTY_BANDS: dict[str, tuple[float, float]] = {"easy": (4.0, 10.0), "medium
 SCENARIO_KINDS = ("exploration", "route")
 
 
+COMPONENT_KEYS = ("local_model", "global_model", "global_planner", "selector", "tracker")
+
+
 @dataclass(frozen=True)
 class AgentSpec:
-    """One navigation stack: registry components plus the rates that glue them together."""
+    """One navigation stack: registry components plus the settings that glue them (StackConfig)."""
 
     name: str
     local_model: ComponentSpec
@@ -65,32 +70,23 @@ class AgentSpec:
     checkpoint: str | None = None  # trained local-model directory; None = random init (flagged in reports)
     global_model: ComponentSpec | None = None
     global_planner: ComponentSpec | None = None
-    decision_hz: float = 4.0
-    control_hz: float = 10.0
-    num_candidates: int = 8
-    context_spacing_s: float = 0.25  # the training data's frame spacing (RECON's 4 Hz)
-    replan_distance_m: float = 3.0
-    planning_time_s: float = 0.5
-    cost_weight: float = 1.0  # cost per metre = 1 + w·(−log p), see hybridnav.planners.costmap
-    p_lethal: float = 0.05
-    robot_radius_m: float = 0.3  # lethal inflation of the planner's cost map
     goal_image: bool = False  # give the local model the camera view at each goal (GNM needs one)
+    stack: StackConfig = field(default_factory=StackConfig)
 
     def __post_init__(self) -> None:
-        if self.global_planner is not None and self.global_model is None:
-            raise HybridnavError(f"agent '{self.name}': global_planner needs a global_model (its cost map comes "
-                                 "from the predicted probability map); add a global_model")
+        try:
+            check_components(self.global_model, self.global_planner)
+        except HybridnavError as exc:
+            raise HybridnavError(f"agent '{self.name}': {exc}") from exc
 
     def to_dict(self) -> dict[str, Any]:
+        """Everything that defines the agent, flat as in the experiment file (it seeds the agent's weights)."""
         d: dict[str, Any] = {"name": self.name}
-        for key in ("local_model", "global_model", "global_planner", "selector", "tracker"):
+        for key in COMPONENT_KEYS:
             spec = getattr(self, key)
             d[key] = spec.to_dict() if spec is not None else None
         d["local_model"] = {**d["local_model"], **({"checkpoint": self.checkpoint} if self.checkpoint else {})}
-        for key in AGENT_FIELDS:
-            if key not in d:
-                d[key] = getattr(self, key)
-        return d
+        return {**d, **asdict(self.stack), "goal_image": self.goal_image}
 
 
 @dataclass(frozen=True)
@@ -237,8 +233,6 @@ def _positive(table: dict[str, Any], key: str, where: str) -> None:
 
 def _agent(table: Any, where: str) -> AgentSpec:
     check_table(table, AGENT_FIELDS, where, required=("name", "local_model", "selector", "tracker"))
-    for key in ("decision_hz", "control_hz", "num_candidates", "context_spacing_s", "planning_time_s"):
-        _positive(table, key, where)
     local = table["local_model"]
     local = {"name": local} if isinstance(local, str) else dict(local)
     checkpoint = local.pop("checkpoint", None)
@@ -251,12 +245,13 @@ def _agent(table: Any, where: str) -> AgentSpec:
                                  f"'{extra[0]}' or drop 'checkpoint'")
         checkpoint = str(Path(checkpoint).resolve())
     specs: dict[str, ComponentSpec | None] = {}
-    for key in ("local_model", "global_model", "global_planner", "selector", "tracker"):
+    for key in COMPONENT_KEYS:
         value = local if key == "local_model" else table.get(key)
         specs[key] = parse_component(key, value, f"{where}.{key}") if value is not None else None
-    rest = {k: table[k] for k in AGENT_FIELDS if k in table and k not in specs and k != "name"}
     try:
-        return AgentSpec(name=table["name"], checkpoint=checkpoint, **specs, **rest)  # type: ignore[arg-type]
+        stack = StackConfig(**{k: table[k] for k in STACK_KEYS if k in table})
+        return AgentSpec(name=table["name"], checkpoint=checkpoint, goal_image=table.get("goal_image", False),
+                         stack=stack, **specs)  # type: ignore[arg-type]
     except HybridnavError as exc:
         raise HybridnavError(f"{where}: {exc}") from exc
 

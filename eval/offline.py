@@ -38,7 +38,7 @@ from torch import nn
 from hybridnav.eval.stats import bootstrap_ci
 from hybridnav.data.samples import SampleIndex
 from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import Trajectory
+from hybridnav.interfaces import Trajectory, require_learned
 from hybridnav.progress import progress
 from hybridnav.train.checkpoint import load_model, read_config, resolve, trainer_info
 from hybridnav.train.local_data import (
@@ -225,7 +225,8 @@ def run_offline(data_dir: str | Path, models: dict[str, Path], out_dir: str | Pa
         if meta["kind"] != "local_model":
             raise HybridnavError(f"{resolve(path) / 'config.json'}: kind is '{meta['kind']}', Table I scores "
                                  "local models (lbpm, gnm, viking) only")
-        rows[label] = {**score_model(load_model(path, dev), test_index, pairs, test, dev, label, seed),
+        model = require_learned(load_model(path, dev), meta["name"], "Table I (`hybridnav eval offline`)")
+        rows[label] = {**score_model(model, test_index, pairs, test, dev, label, seed),
                        "registry_name": meta["name"], "config": meta["config"], "checkpoint": str(path),
                        "epochs": trainer_info(path).get("epoch", "?")}
     notes = [f"data: {data_dir} ({len(test)} test trajectories from {len({recording(t.name) for t in test})} "

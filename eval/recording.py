@@ -46,11 +46,11 @@ class EpisodeRecorder:
         self.trail: list[np.ndarray] = []
         self.prob_map: RasterMap | None = None
 
-    def episode_start(self, world: Any, agent: Any, plan: Any) -> None:
+    def episode_start(self, world: Any, stack: Any, plan: Any) -> None:
         rr, rec = self.rr, self.rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log("world/goals", rr.Points3D(_xyz(plan.goals), radii=0.4, colors=[255, 200, 0]), static=True)
-        self.prob_map = agent.prob_map
+        self.prob_map = stack.prob_map
         if self.prob_map is not None:
             prob = np.clip(np.nan_to_num(np.asarray(self.prob_map.data, dtype=np.float32)), 0.0, 1.0)
             rec.log("maps/gbpm", rr.Image((prob * 255).astype(np.uint8)), static=True)
@@ -60,7 +60,7 @@ class EpisodeRecorder:
         rc = self.prob_map.world_to_pixel(np.asarray(xy).reshape(-1, 2))
         return rc[:, ::-1]  # (col, row) = image (x, y)
 
-    def step(self, obs: Observation, true_pose: np.ndarray, agent: Any, decided: bool) -> None:
+    def step(self, obs: Observation, true_pose: np.ndarray, stack: Any, decided: bool) -> None:
         rr, rec = self.rr, self.rec
         rec.set_time(TIMELINE, duration=float(obs.time))
         x, y, yaw = (float(v) for v in true_pose)
@@ -69,10 +69,10 @@ class EpisodeRecorder:
         rec.log("world/robot/body", rr.Boxes3D(half_sizes=[[0.35, 0.25, 0.15]], colors=[40, 120, 255]))
         self.trail.append(np.array([x, y]))
         rec.log("world/trail", rr.LineStrips3D([_xyz(np.array(self.trail))], colors=[40, 120, 255]))
-        route = getattr(agent, "route", None)
+        route = stack.route
         if route is not None and route.found:
             rec.log("world/route", rr.LineStrips3D([_xyz(route.waypoints)], colors=[0, 200, 80], radii=0.08))
-        decision = agent.last_decision
+        decision = stack.last_decision
         if not decided or decision is None:
             return
         rec.log("camera/rgb", rr.Image(obs.rgb))

@@ -26,3 +26,15 @@ def robot_to_world(xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
 def path_length(xy: np.ndarray) -> float:
     xy = np.asarray(xy, dtype=np.float64)
     return float(np.linalg.norm(np.diff(xy, axis=0), axis=-1).sum()) if len(xy) > 1 else 0.0
+
+
+def point_to_polyline(p: np.ndarray, line: np.ndarray) -> float:
+    """Distance from a point to a polyline (inf for an empty one); how far a robot has strayed from its route."""
+    if len(line) == 0:
+        return float("inf")
+    if len(line) == 1:
+        return float(np.linalg.norm(p - line[0]))
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))

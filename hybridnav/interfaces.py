@@ -1,19 +1,25 @@
 """One small interface per component kind (Nav2-style); the registry builds them by name.
 
 Implementations subclass these and register under a kind. They stay swappable because the
-agent and the evaluation harness only ever call the methods below.
+navigation stack (hybridnav.nav) and the evaluation harness only ever call the methods below.
+Local planners and learned models are two interfaces, as in Nav2, where the controller a
+navigator calls is separate from anything trained: the stack needs only LocalPlanner, while the
+trainer and Table I need LearnedLocalModel.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Hashable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from hybridnav.errors import HybridnavError
 from hybridnav.types import Candidates, CameraModel, Command, GeoReference, Observation, RasterMap, Route
+
+DEFAULT_IMAGE_SIZE = (128, 96)  # (width, height): the paper's model input, for models that declare none
 
 
 class World(ABC):
@@ -69,8 +75,52 @@ class Dataset(ABC):
     def trajectories(self) -> Iterator[Trajectory]: ...
 
 
-class LocalModel(ABC):
-    """A learned local planner. Concrete classes are also torch.nn.Modules.
+@dataclass(frozen=True)
+class LocalScene:
+    """What a classical local planner plans from at one decision: geometry, not pixels.
+
+    The stack builds it from the current observation, so a planner needs no simulator and no map
+    to read depth, the camera and the goal.
+    """
+
+    camera: CameraModel  # intrinsics and mounting of the camera the depth image comes from
+    goal: np.ndarray  # (2,) current target in the robot frame, metres (x forward, y left), from GNSS
+    depth: np.ndarray | None = None  # (H, W) float32 z-depth in metres, inf where nothing is in range
+    time: float = 0.0  # seconds on the robot's clock
+
+
+class LocalPlanner(ABC):
+    """What the navigation stack calls on every local planner, learned or classical.
+
+    A planner declares what it consumes: `context_size` past frames (spaced like the training data)
+    and frames of `image_size`, or `image_size = None` when it reads no images at all and plans
+    from the LocalScene instead (depth, camera and goal, e.g. an arc fan or a DWA planner).
+    """
+
+    context_size: int = 0
+
+    @property
+    def image_size(self) -> tuple[int, int] | None:
+        """(width, height) of the frames propose() takes. Models declare it as image_width and
+        image_height, the constructor keys they are trained with; DEFAULT_IMAGE_SIZE otherwise."""
+        width, height = getattr(self, "image_width", None), getattr(self, "image_height", None)
+        return (int(width), int(height)) if width is not None and height is not None else DEFAULT_IMAGE_SIZE
+
+    @abstractmethod
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None,
+                scene: LocalScene | None = None) -> Candidates:
+        """Up to K candidates for one robot. context (P, 3, H, W) and current (3, H, W) are float frames
+        in [0, 1] at image_size (None for a planner without images); goal is the goal image or None
+        (exploration). frame_ids name the context frames then the current one, and goal_id the goal
+        image, uniquely within the planner's life, so per-frame work can be cached by id instead of
+        by hashing pixels. scene carries depth, camera and goal for planners that plan geometrically.
+        """
+
+
+class LearnedLocalModel(LocalPlanner):
+    """A local planner with weights: what training and Table I need. Concrete classes are also
+    torch.nn.Modules.
 
     Batches are dicts of tensors. Neighbouring samples share frames, so images come once in
     "frames" (N, 3, H, W) float in [0, 1], referenced by "context_idx" (B, P), "current_idx" (B,)
@@ -78,8 +128,6 @@ class LocalModel(ABC):
     (B,) steps, "waypoints" (B, H, 4) metres in the robot frame, "gnss_offset" (B, 2) metres,
     "action_mask" (B,), "negative" (B,); optional "depth" (N, H, W) metres (NaN where unknown).
     """
-
-    context_size: int
 
     @abstractmethod
     def loss(self, batch: dict[str, Any]) -> tuple[Any, dict[str, float]]:
@@ -90,12 +138,16 @@ class LocalModel(ABC):
         """Temporal distance (B,) to the batch's goal image; what Table I scores."""
 
     @abstractmethod
-    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int) -> Candidates:
-        """K candidates for one robot. goal None means exploration: latents from the prior."""
-
-    @abstractmethod
     def config(self) -> dict[str, Any]:
         """Constructor keyword arguments, saved beside the weights so a checkpoint rebuilds it."""
+
+
+def require_learned(model: LocalPlanner, name: str, use: str) -> LearnedLocalModel:
+    """`model` as a LearnedLocalModel, or the one-line refusal a planner without weights gets from `use`."""
+    if not isinstance(model, LearnedLocalModel):
+        raise HybridnavError(f"local_model '{name}' is a planner without loss/predict_distance/config (not a "
+                             f"LearnedLocalModel), so {use} cannot take it; use it in closed loop only")
+    return model
 
 
 class GlobalModel(ABC):
@@ -103,9 +155,6 @@ class GlobalModel(ABC):
 
     @abstractmethod
     def predict(self, overhead: RasterMap) -> RasterMap: ...
-
-    def observe_world(self, world: World) -> None:
-        """Called once per episode before predict; only oracles that read the true world use it."""
 
 
 class GlobalPlanner(ABC):
@@ -137,13 +186,15 @@ class Tracker(ABC):
     """Turn a path (world frame) into a velocity command at the control rate. Never raises in the loop."""
 
     @abstractmethod
-    def reset(self) -> None: ...
+    def reset(self, control_period: float) -> None:
+        """Start a new run; command() will then be called every control_period seconds, which a
+        tracker that predicts over time (the MPC) must use as its step."""
 
     @abstractmethod
     def command(self, pose: np.ndarray, velocity: np.ndarray, path: np.ndarray) -> Command: ...
 
 
 __all__ = [
-    "World", "Trajectory", "Dataset", "LocalModel", "GlobalModel", "GlobalPlanner",
-    "SelectionContext", "Selector", "Tracker", "Observation",
+    "World", "Trajectory", "Dataset", "LocalScene", "LocalPlanner", "LearnedLocalModel", "require_learned",
+    "GlobalModel", "GlobalPlanner", "SelectionContext", "Selector", "Tracker", "Observation",
 ]

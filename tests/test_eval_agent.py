@@ -1,4 +1,5 @@
-"""The agent's timing: renders only when needed, 4 Hz context whatever the decision rate, replanning."""
+"""The navigation stack's timing in the harness: renders only when needed, 4 Hz context whatever the decision
+rate, replanning."""
 
 from __future__ import annotations
 
@@ -7,12 +8,15 @@ import pytest
 import torch
 
 import test_eval_fakes as fakes
-from hybridnav.eval.agent import Agent, point_to_polyline
+from hybridnav.config import ComponentSpec
+from hybridnav.eval.agent import build_agent
 from hybridnav.eval.episode import run_episode
 from hybridnav.eval.experiment import AgentSpec, ScenarioSpec
 from hybridnav.eval.scenarios import EpisodePlan
-from hybridnav.config import ComponentSpec
+from hybridnav.geometry import point_to_polyline
 from hybridnav.interfaces import GlobalPlanner
+from hybridnav.nav.config import StackConfig
+from hybridnav.nav.stack import Mission, Robot
 from hybridnav.registry import register
 from hybridnav.types import Candidates, Command, RasterMap, Route
 
@@ -42,9 +46,9 @@ class ClockWorld(fakes.FakeWorld):
 class Spy(fakes.FakeFan):
     seen: list[tuple[list[int], int]] = []
 
-    def propose(self, context, current, goal, num_candidates) -> Candidates:
+    def propose(self, context, current, goal, num_candidates, **kw) -> Candidates:
         Spy.seen.append(([int(round(float(c[0, 0, 0]) * 255)) for c in context], int(round(float(current[0, 0, 0]) * 255))))
-        return super().propose(context, current, goal, num_candidates)
+        return super().propose(context, current, goal, num_candidates, **kw)
 
 
 @register("global_planner", "far-route")
@@ -63,7 +67,7 @@ def spec(local: str = "spy", decision_hz: float = 4.0, planner: ComponentSpec | 
     return AgentSpec("a", ComponentSpec("local_model", local, {"context_size": 2}),
                      ComponentSpec("selector", "fake-toward-goal"), ComponentSpec("tracker", "fake-pursuit"),
                      global_model=ComponentSpec("global_model", "fake-truth") if planner else None,
-                     global_planner=planner, decision_hz=decision_hz, **params)
+                     global_planner=planner, stack=StackConfig(decision_hz=decision_hz, **params))
 
 
 def plan_for(world: fakes.FakeWorld, goal: tuple[float, float] = (8.0, 0.0)) -> EpisodePlan:
@@ -74,7 +78,7 @@ def plan_for(world: fakes.FakeWorld, goal: tuple[float, float] = (8.0, 0.0)) -> 
 @pytest.mark.parametrize("decision_hz", [4.0, 2.0])
 def test_context_is_4hz_and_renders_only_when_needed(decision_hz: float) -> None:
     torch.manual_seed(0)
-    world, agent = ClockWorld(obstacles=0), Agent(spec(decision_hz=decision_hz))
+    world, agent = ClockWorld(obstacles=0), build_agent(spec(decision_hz=decision_hz))
     Spy.seen = []
     metrics, _ = run_episode(world, agent, plan_for(world, (19.0, 19.0)), ScenarioSpec("s", time_limit_s=3.0), 0)
     assert metrics["decisions"] == len(Spy.seen) == int(3.0 * decision_hz)  # act() sees t = 0 … 2.9 s
@@ -89,19 +93,20 @@ def test_context_is_4hz_and_renders_only_when_needed(decision_hz: float) -> None
 
 def test_goal_from_gnss_is_exact_without_noise_and_noisy_with_it() -> None:
     for noise, tol in ((0.0, 1e-6), (3.0, None)):
-        world, agent = fakes.FakeWorld(obstacles=0, gnss_noise_m=noise), Agent(spec(local="fake-fan"))
+        world, stack = fakes.FakeWorld(obstacles=0, gnss_noise_m=noise), build_agent(spec(local="fake-fan")).stack
         obs, _ = world.reset(seed=1, options={"start": (-8.0, 0.0, 0.0)})
-        agent.reset(world, world.georef.to_latlon(np.array([[5.0, 5.0]])), obs)
-        agent.act(obs)
-        err = np.linalg.norm(agent.goal_estimate() - [5.0, 5.0])
+        stack.reset(obs, Robot(world.camera, world.georef, world.dt),
+                    Mission(world.georef.to_latlon(np.array([[5.0, 5.0]]))))
+        stack.act(obs)
+        err = np.linalg.norm(stack.goal_estimate() - [5.0, 5.0])
         assert err < tol if tol else err > 0.1
 
 
 @pytest.mark.parametrize("offset, many", [(0.0, False), (10.0, True)])
 def test_replans_only_when_strayed_from_route(offset: float, many: bool) -> None:
     world = fakes.FakeWorld(obstacles=0)
-    agent = Agent(spec(local="fake-fan", planner=ComponentSpec("global_planner", "far-route", {"offset": offset}),
-                       replan_distance_m=3.0))
+    agent = build_agent(spec(local="fake-fan", planner=ComponentSpec("global_planner", "far-route", {"offset": offset}),
+                             replan_distance_m=3.0))
     metrics, _ = run_episode(world, agent, plan_for(world), ScenarioSpec("s", time_limit_s=2.0), 0)
     assert (metrics["replans"] == metrics["decisions"]) if many else (metrics["replans"] == 1)
 
@@ -119,10 +124,11 @@ def test_agent_loads_a_trained_checkpoint(tmp_path) -> None:
     torch.manual_seed(123)
     trained = fakes.FakeFan(context_size=3)
     save_checkpoint(tmp_path / "ckpt", trained, "fake-fan")
-    agent = Agent(AgentSpec("a", ComponentSpec("local_model", "fake-fan"), ComponentSpec("selector", "fake-toward-goal"),
-                            ComponentSpec("tracker", "fake-pursuit"), checkpoint=str(tmp_path / "ckpt")))
-    assert not agent.random_init and agent.context_size == 3
-    assert torch.equal(agent.local.mix.weight, trained.mix.weight)
+    agent = build_agent(AgentSpec("a", ComponentSpec("local_model", "fake-fan"),
+                                  ComponentSpec("selector", "fake-toward-goal"), ComponentSpec("tracker", "fake-pursuit"),
+                                  checkpoint=str(tmp_path / "ckpt")))
+    assert not agent.random_init and agent.stack.local_planner.context_size == 3
+    assert torch.equal(agent.stack.local_planner.mix.weight, trained.mix.weight)
 
 
 @pytest.mark.parametrize("stop", [True, False])
@@ -131,7 +137,7 @@ def test_collisions_counted_and_optionally_end_the_episode(stop: bool) -> None:
     cx, cy, r = world.circles[0]
     goals = np.array([[cx + r + 3.0, cy]])
     plan = EpisodePlan(np.array([cx - r - 1.5, cy, 0.0]), goals, world.georef.to_latlon(goals), 10.0, "test", 10.0)
-    metrics, traj = run_episode(world, Agent(spec(local="fake-fan")), plan,
+    metrics, traj = run_episode(world, build_agent(spec(local="fake-fan")), plan,
                                 ScenarioSpec("s", time_limit_s=6.0, stop_on_collision=stop), 0)
     assert metrics["collisions"] >= 1 and not metrics["success"]  # drove straight into the obstacle
     assert (metrics["episode_time_s"] < 5.0) if stop else (metrics["episode_time_s"] == pytest.approx(6.0))

@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 from hybridnav.geometry import robot_to_world, world_to_robot
-from hybridnav.interfaces import GlobalModel, GlobalPlanner, LocalModel, SelectionContext, Selector, Tracker, World
+from hybridnav.interfaces import GlobalModel, GlobalPlanner, LearnedLocalModel, SelectionContext, Selector, Tracker, World
+from hybridnav.nav.privileged import PrivilegedInputs, PrivilegedObserver
 from hybridnav.registry import register
 from hybridnav.types import Candidates, CameraModel, Command, GeoReference, Observation, RasterMap, Route
 
@@ -83,7 +84,7 @@ class FakeWorld(World):
 
 
 @register("local_model", "fake-fan")
-class FakeFan(LocalModel, torch.nn.Module):
+class FakeFan(LearnedLocalModel, torch.nn.Module):
     """A fan of arcs; a tiny random linear layer perturbs them, so weights and prior samples matter."""
 
     def __init__(self, context_size: int = 2, horizon: int = 5, crash: str = "", delay_s: float = 0.0) -> None:
@@ -91,7 +92,7 @@ class FakeFan(LocalModel, torch.nn.Module):
         self.context_size, self.horizon, self.crash, self.delay_s = context_size, horizon, crash, delay_s
         self.mix = torch.nn.Linear(3, 2)
 
-    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int) -> Candidates:
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, **_: Any) -> Candidates:
         assert context.shape == (self.context_size, 3, 96, 128) and current.shape == (3, 96, 128)
         if self.crash == "raise":
             raise RuntimeError("fake model crashed")
@@ -141,7 +142,7 @@ class Pursuit(Tracker):
     def __init__(self, speed: float = 1.2) -> None:
         self.speed = speed
 
-    def reset(self) -> None:
+    def reset(self, control_period: float) -> None:
         pass
 
     def command(self, pose: np.ndarray, velocity: np.ndarray, path: np.ndarray) -> Command:
@@ -151,9 +152,9 @@ class Pursuit(Tracker):
 
 
 @register("global_model", "fake-truth")
-class Truth(GlobalModel):
-    def observe_world(self, world: World) -> None:
-        self.cost = world.cost_grid()
+class Truth(GlobalModel, PrivilegedObserver):
+    def observe_privileged(self, truth: PrivilegedInputs) -> None:
+        self.cost = truth.cost_grid
 
     def predict(self, overhead: RasterMap) -> RasterMap:
         return overhead.with_data(1.0 - self.cost.data)

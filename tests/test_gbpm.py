@@ -13,6 +13,7 @@ from hybridnav.data.gbpm_tiles import CoverageWorld, GBPMTiles, coverage_mask
 from hybridnav.errors import HybridnavError
 from hybridnav.models.gbpm import GBPM, GBPMGlobalModel, coverage_auroc, evaluate, focal_loss, tiled_predict
 from hybridnav.models.oracle import GroundTruthGlobalModel
+from hybridnav.nav.privileged import PrivilegedInputs
 from hybridnav.train.checkpoint import save_checkpoint
 from hybridnav.types import GeoReference, RasterMap
 
@@ -222,23 +223,15 @@ def test_checkpoint_round_trip_through_the_registry(tmp_path):
 
 # ---------------------------------------------------------------------------------------------- oracle
 
-class _FakeWorld:
-    def __init__(self, cost):
-        self._cost = cost
-
-    def cost_grid(self):
-        return self._cost
-
-
 def test_ground_truth_oracle_maps_cost_to_probability():
     cost = np.array([[0.0, 0.25, 1.0], [0.5, 1.0, 0.1]], dtype=np.float32)
     grid = RasterMap(cost, 1.0, 0.0, 2.0, GEO)
     oracle = registry.create("global_model", "ground-truth")
     assert isinstance(oracle, GroundTruthGlobalModel)
     overhead = grid.with_data(np.zeros((2, 3, 3), np.uint8))
-    with pytest.raises(HybridnavError, match="before observe_world"):
+    with pytest.raises(HybridnavError, match="before observe_privileged"):
         oracle.predict(overhead)
-    oracle.observe_world(_FakeWorld(grid))
+    oracle.observe_privileged(PrivilegedInputs(grid))
     prob = oracle.predict(overhead)
     assert np.allclose(prob.data, [[1.0, 0.75, 0.0], [0.5, 0.0, 0.9]])
     assert prob.georef == GEO and (prob.resolution, prob.x_min, prob.y_max) == (1.0, 0.0, 2.0)
@@ -248,7 +241,7 @@ def test_ground_truth_oracle_maps_cost_to_probability():
     assert p.shape == (4, 8)
     assert np.allclose(p[:2, :2], 1.0) and np.allclose(p[2:, 2:4], 0.0) and np.allclose(p[:, 6:], 0.0)
     with pytest.raises(HybridnavError, match="NaN"):
-        oracle.observe_world(_FakeWorld(grid.with_data(np.full((2, 3), np.nan))))
+        oracle.observe_privileged(PrivilegedInputs(grid.with_data(np.full((2, 3), np.nan))))
 
 
 def test_coverage_auroc_against_pairwise_counting():

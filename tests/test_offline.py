@@ -15,6 +15,7 @@ from hybridnav.eval.offline import FarClosePairs, cluster_share, far_close_corre
 from hybridnav import registry
 from hybridnav.cli.main import main
 from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import LearnedLocalModel, LocalPlanner
 from hybridnav.data.recon import write_recon
 from hybridnav.data.synthetic import drive, synthetic_record
 from hybridnav.train.checkpoint import save_checkpoint
@@ -22,7 +23,7 @@ from hybridnav.train.local_data import CONTEXT_SIZE, LocalTrainingData, read_tra
 
 
 @registry.register("local_model", "label-oracle-test")
-class LabelOracle(nn.Module):
+class LabelOracle(nn.Module, LearnedLocalModel):
     """Predicts sign·label: +1 is a perfect model, −1 the worst one; both have exactly known scores."""
 
     context_size = CONTEXT_SIZE
@@ -35,8 +36,29 @@ class LabelOracle(nn.Module):
     def predict_distance(self, batch):
         return self.sign * batch["distance"] + 0 * self.dummy
 
+    def loss(self, batch):
+        raise NotImplementedError("scored only")
+
+    def propose(self, context, current, goal, num_candidates, **_):
+        raise NotImplementedError("scored only")
+
     def config(self):
         return {"sign": self.sign}
+
+
+@registry.register("local_model", "weightless-planner-test")
+class WeightlessPlanner(nn.Module, LocalPlanner):
+    """A torch module that plans but has no training interface, saved as if it were a checkpoint."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.dummy = nn.Parameter(torch.zeros(1))
+
+    def propose(self, context, current, goal, num_candidates, **_):
+        raise NotImplementedError
+
+    def config(self):
+        return {}
 
 
 def _records(n: int = 4, frames: int = 44, real_recon: bool = False):
@@ -150,6 +172,13 @@ def test_bad_arguments_are_one_line_errors(data_dir, tmp_path, capsys):
     assert "\n" not in err and "hybridnav train" in err
     with pytest.raises(Exception, match="NAME=CHECKPOINT_DIR"):
         parse_models(["=x"])
+
+
+def test_table_i_refuses_a_planner_without_distance_prediction(data_dir, tmp_path):
+    save_checkpoint(tmp_path / "w", WeightlessPlanner(), "weightless-planner-test")
+    with pytest.raises(HybridnavError, match="not a LearnedLocalModel") as err:
+        run_offline(data_dir, {"w": tmp_path / "w"}, tmp_path / "table", device="cpu")
+    assert "\n" not in str(err.value) and "Table I" in str(err.value)
 
 
 def test_lifting_model_is_built_with_the_dataset_camera(data_dir):

@@ -11,12 +11,13 @@ from torch import nn
 
 from hybridnav import registry
 from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import LearnedLocalModel, LocalPlanner
 from hybridnav.train.checkpoint import load_model, resolve, save_checkpoint
 from hybridnav.train.trainer import batches_of, fit
 
 
 @registry.register("local_model", "tiny-train-test")
-class TinyModel(nn.Module):
+class TinyModel(nn.Module, LearnedLocalModel):
     """Dropout and a BatchNorm make resume depend on RNG reseeding and on buffers being saved."""
 
     def __init__(self, width: int = 8) -> None:
@@ -30,8 +31,23 @@ class TinyModel(nn.Module):
         mse = torch.mean((pred - batch["y"]) ** 2)
         return mse, {"mse": float(mse.detach())}
 
+    def predict_distance(self, batch):
+        return self.net(batch["x"]).squeeze(-1)
+
+    def propose(self, context, current, goal, num_candidates, **_):
+        raise NotImplementedError("a regression net, trained only")
+
     def config(self):
         return {"width": self.width}
+
+
+class ArcsOnly(LocalPlanner):
+    """A planner with nothing to train."""
+
+    image_size = None
+
+    def propose(self, context, current, goal, num_candidates, **_):
+        raise NotImplementedError
 
 
 class TinyData:
@@ -171,3 +187,9 @@ def test_resume_into_a_directory_of_another_model_config_is_refused(tmp_path: Pa
     with pytest.raises(HybridnavError, match="another --out"):
         fit(TinyModel(width=4), TinyData(), tmp_path, model_name="tiny-train-test", epochs=2, batch_size=8,
             device="cpu")
+
+
+def test_a_planner_without_a_training_interface_is_refused_in_one_line(tmp_path: Path):
+    with pytest.raises(HybridnavError, match="not a LearnedLocalModel") as err:
+        fit(ArcsOnly(), TinyData(), tmp_path / "run", model_name="arcs", epochs=1, device="cpu")
+    assert "\n" not in str(err.value) and "hybridnav train" in str(err.value)

@@ -49,14 +49,16 @@ from hybridnav.interfaces import Tracker
 from hybridnav.types import Command
 
 log = logging.getLogger(__name__)
+DEFAULT_CONTROL_PERIOD = 0.1  # s: the step until reset(control_period) sets the caller's own
 
 
 class MPCTracker(Tracker):
-    """Unicycle MPC, horizon `horizon` steps of `dt` s; call it once every `dt` seconds."""
+    """Unicycle MPC over `horizon` steps of the control period, which the navigation stack hands it in
+    reset(control_period): the model's step must be the time between two command() calls, or the
+    predicted motion and the rate bounds are off by their ratio."""
 
     def __init__(
         self,
-        dt: float = 0.1,
         horizon: int = 20,
         v_min: float = 0.0,
         v_max: float = 1.5,
@@ -75,29 +77,38 @@ class MPCTracker(Tracker):
     ) -> None:
         weights = {"w_position": w_position, "w_heading": w_heading, "w_terminal": w_terminal,
                    "w_omega": w_omega, "w_dv": w_dv, "w_domega": w_domega}
-        values = {"dt": dt, "horizon": horizon, "v_min": v_min, "v_max": v_max, "omega_max": omega_max,
+        values = {"horizon": horizon, "v_min": v_min, "v_max": v_max, "omega_max": omega_max,
                   "accel_max": accel_max, "angular_accel_max": angular_accel_max, "v_ref": v_ref,
                   "iterations": iterations, **weights}
-        ok = {"dt": dt > 0, "horizon": horizon >= 2, "v_min": v_min <= 0.0, "v_max": v_max > 0,
+        ok = {"horizon": horizon >= 2, "v_min": v_min <= 0.0, "v_max": v_max > 0,
               "omega_max": omega_max > 0, "accel_max": accel_max > 0, "angular_accel_max": angular_accel_max > 0,
               "v_ref": v_ref > 0, "iterations": iterations >= 1, **{k: w >= 0 for k, w in weights.items()}}
         for key, good in ok.items():
             if not (good and np.isfinite(values[key])):
-                raise HybridnavError(f"tracker 'mpc': key '{key}' is out of range ({values[key]!r}); use dt, "
+                raise HybridnavError(f"tracker 'mpc': key '{key}' is out of range ({values[key]!r}); use "
                                      "bounds and accelerations > 0, horizon ≥ 2, v_min ≤ 0 < v_max, "
                                      "weights ≥ 0, iterations ≥ 1")
-        self.spec = MPCSpec(horizon=horizon, dt=dt, v_min=v_min, v_max=v_max, omega_max=omega_max,
-                            dv_max=accel_max * dt, domega_max=angular_accel_max * dt, **weights)
+        self._bounds = {"horizon": horizon, "v_min": v_min, "v_max": v_max, "omega_max": omega_max, **weights}
         self.v_ref = min(v_ref, v_max)
-        self.accel_max = accel_max
-        try:
-            self._solver = make_solver(solver, self.spec, iterations)
-        except ValueError as exc:
-            raise HybridnavError(f"tracker 'mpc': key 'solver': {exc}") from exc
-        self.solver_name = solver
+        self.accel_max, self.angular_accel_max = accel_max, angular_accel_max
+        self.solver_name, self.iterations = solver, iterations
+        self._configure(DEFAULT_CONTROL_PERIOD)
         self.reset()
 
-    def reset(self) -> None:
+    def _configure(self, dt: float) -> None:
+        """Build the OCP and its solver for a step of `dt` seconds (rate bounds scale with it)."""
+        if not (dt > 0 and np.isfinite(dt)):
+            raise HybridnavError(f"tracker 'mpc': control period {dt!r} s must be > 0; check the agent's control_hz")
+        self.spec = MPCSpec(dt=dt, dv_max=self.accel_max * dt, domega_max=self.angular_accel_max * dt, **self._bounds)
+        try:
+            self._solver = make_solver(self.solver_name, self.spec, self.iterations)
+        except ValueError as exc:
+            raise HybridnavError(f"tracker 'mpc': key 'solver': {exc}") from exc
+
+    def reset(self, control_period: float | None = None) -> None:
+        """New run; control_period (s) re-times the OCP when it differs (None keeps the current one)."""
+        if control_period is not None and control_period != self.spec.dt:
+            self._configure(float(control_period))
         self._last: np.ndarray | None = None
         self._plan: np.ndarray | None = None
         self._plan_age = 0

@@ -37,8 +37,8 @@ class PDTracker(Tracker):
         self.omega_max = omega_max
         self.eps = eps
 
-    def reset(self) -> None:
-        """Stateless, like GNM's controller."""
+    def reset(self, control_period: float) -> None:
+        """Stateless, like GNM's controller; `dt` stays GNM's waypoint period, not the control period."""
 
     def command(self, pose: np.ndarray, velocity: np.ndarray, path: np.ndarray) -> Command:
         try:

@@ -38,8 +38,8 @@ class PurePursuitTracker(Tracker):
         self.decel = decel
         self.goal_tolerance = goal_tolerance
 
-    def reset(self) -> None:
-        """Stateless: every tick looks at the path afresh."""
+    def reset(self, control_period: float) -> None:
+        """Stateless: every tick looks at the path afresh, whatever the period between ticks."""
 
     def command(self, pose: np.ndarray, velocity: np.ndarray, path: np.ndarray) -> Command:
         try:

@@ -34,12 +34,12 @@ from torch import nn
 from hybridnav.bev.grid import BEVGrid, DepthBins, feature_camera
 from hybridnav.bev.lift import LiftHead, conv_bn_act, depth_loss
 from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
+from hybridnav.camera import FrontCameraSpec
 from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import LocalModel
+from hybridnav.interfaces import LearnedLocalModel, LocalScene
 from hybridnav.models.efficientnet import EfficientNetTrunk
 from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
-from hybridnav.sim.camera import FrontCameraSpec
 from hybridnav.types import CameraModel, Candidates
 
 LIFT_STRIDE = 8
@@ -47,7 +47,7 @@ STEM_STRIDE = 4
 LABELS = ("distance", "waypoints", "gnss_offset", "action_mask", "negative")
 
 
-class LBPM(nn.Module, LocalModel):
+class LBPM(nn.Module, LearnedLocalModel):
     """Local BEV planning model (Dual-BEV Nav, section III-A)."""
 
     def __init__(self, context_size: int = 5, horizon: int = 5, latent_dim: int = 32, bev_channels: int = 64,
@@ -251,7 +251,8 @@ class LBPM(nn.Module, LocalModel):
     @torch.no_grad()
     def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
                 seed: int | None = None, generator: torch.Generator | None = None,
-                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None) -> Candidates:
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None,
+                scene: LocalScene | None = None) -> Candidates:
         """K candidates: posterior samples toward `goal`, or prior samples (exploration) when goal is None.
 
         frame_ids (one per context frame + current, e.g. timestamps) and goal_id key the feature cache;

@@ -1,7 +1,8 @@
 """`ground-truth` global model: the world's true cost as a probability map, the ablation upper bound.
 
 It answers "how good could navigation be with a perfect GBPM", so it reads the simulator's cost
-grid instead of the overhead image: probability = 1 − cost, lethal cells (cost 1) get 0.
+grid instead of the overhead image: probability = 1 − cost, lethal cells (cost 1) get 0. The
+grid reaches it through the navigation stack's one door for simulator truth (PrivilegedInputs).
 """
 
 from __future__ import annotations
@@ -9,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import GlobalModel, World
+from hybridnav.interfaces import GlobalModel
+from hybridnav.nav.privileged import PrivilegedInputs, PrivilegedObserver
 from hybridnav.types import RasterMap
 
 
@@ -23,20 +25,20 @@ def cost_to_probability(cost: np.ndarray, where: str) -> np.ndarray:
     return np.clip(1.0 - cost, 0.0, 1.0)
 
 
-class GroundTruthGlobalModel(GlobalModel):
-    """Reads `world.cost_grid()` in observe_world; predict returns it on the overhead map's grid."""
+class GroundTruthGlobalModel(GlobalModel, PrivilegedObserver):
+    """Reads the true cost grid in observe_privileged; predict returns it on the overhead map's grid."""
 
     def __init__(self) -> None:
         self._truth: RasterMap | None = None
 
-    def observe_world(self, world: World) -> None:
-        cost = world.cost_grid()
+    def observe_privileged(self, truth: PrivilegedInputs) -> None:
+        cost = truth.cost_grid
         self._truth = cost.with_data(cost_to_probability(cost.data, "global_model 'ground-truth'"))
 
     def predict(self, overhead: RasterMap) -> RasterMap:
         if self._truth is None:
-            raise HybridnavError("global_model 'ground-truth': predict() was called before observe_world(world); "
-                                 "the oracle reads the true cost from the world, so call observe_world once per episode")
+            raise HybridnavError("global_model 'ground-truth': predict() was called before observe_privileged(truth); "
+                                 "the oracle reads the true cost grid, so hand it PrivilegedInputs once per episode")
         truth = self._truth
         if (truth.shape, truth.resolution, truth.x_min, truth.y_max) == (overhead.shape, overhead.resolution,
                                                                          overhead.x_min, overhead.y_max):

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from hybridnav.sim.camera import FrontCameraSpec
+from hybridnav.camera import FrontCameraSpec
+from hybridnav.sim.camera import mjcf_attributes
 from hybridnav.sim.terrain import Ground, Layout
 
 GROUP_CANOPY = 2
@@ -150,7 +151,7 @@ def build_mjcf(layout: Layout, opts: SceneOptions) -> str:
       <inertial pos="0 0 {ROBOT_Z}" mass="20" diaginertia="0.5 0.5 0.8"/>
       <geom name="robot" type="box" size="{rx} {ry} {rz}" pos="0 0 {ROBOT_Z}" contype="2" conaffinity="1"
             group="{GROUP_ROBOT}" rgba="0.2 0.2 0.2 1"/>
-      <camera name="front" {opts.camera.mjcf_attributes()}/>
+      <camera name="front" {mjcf_attributes(opts.camera)}/>
     </body>
     <camera name="overhead" pos="0 0 {OVERHEAD_HEIGHT}" xyaxes="1 0 0 0 1 0" projection="orthographic"
             fovy="10"/>

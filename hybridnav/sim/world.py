@@ -14,10 +14,11 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from hybridnav.camera import FrontCameraSpec
 from hybridnav.errors import HybridnavError
 from hybridnav.geometry import wrap_angle
 from hybridnav.interfaces import World
-from hybridnav.sim.camera import FrontCameraSpec
+from hybridnav.sim.camera import sky_rows
 from hybridnav.sim.gnss import GnssSensor, world_georeference
 from hybridnav.sim.overhead import ground_truth_cost, render_overhead, world_grid
 from hybridnav.sim.render import OffscreenRenderer
@@ -78,7 +79,7 @@ class MujocoOutdoorWorld(World):
         self.misregistration = float(misregistration_m) * np.array([math.cos(direction), math.sin(direction)])
         spec = FrontCameraSpec(int(image_width), int(image_height), float(hfov_deg))
         self.camera = spec.model()
-        self._sky = spec.sky_rows()
+        self._sky = sky_rows(spec)
         self._substeps = max(1, int(math.ceil(self.dt / PHYSICS_STEP - 1e-9)))
         offscreen = max(OVERHEAD_TILE_PX, spec.width, spec.height)
         # Haze from 60 % of the cull distance to it, so culled geoms fade out rather than pop.

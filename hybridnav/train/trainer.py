@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import require_learned
 from hybridnav.progress import bar
 from hybridnav.train.checkpoint import (
     has_checkpoint, load_training_state, load_weights, read_config, save_checkpoint,
@@ -150,6 +151,8 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise HybridnavError(f"fit: epochs ({epochs}), batch size ({batch_size}) and lr ({lr}) must be positive")
+    if kind == "local_model":
+        require_learned(model, model_name, "`hybridnav train`")
     dev = resolve_device(device)
     if dev.type == "cuda":
         torch.backends.cudnn.deterministic = True

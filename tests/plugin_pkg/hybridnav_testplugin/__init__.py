@@ -10,7 +10,7 @@ class StopTracker(Tracker):
     def __init__(self, v: float = 0.0) -> None:
         self.v = v
 
-    def reset(self) -> None:
+    def reset(self, control_period: float) -> None:
         pass
 
     def command(self, pose: np.ndarray, velocity: np.ndarray, path: np.ndarray) -> Command:

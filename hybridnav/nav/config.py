@@ -1,0 +1,44 @@
+"""The settings that glue a navigation stack's components together, with their only defaults.
+
+An experiment file's [[agents]] tables take these keys directly (docs/experiments.md); the
+attribute docstrings below are the meanings printed there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from hybridnav.errors import HybridnavError
+
+
+@dataclass(frozen=True)
+class StackConfig:
+    decision_hz: float = 4.0
+    """Local-planner decisions per second."""
+    control_hz: float = 10.0
+    """Tracker commands per second; its period is handed to the tracker (the MPC's step). At most one per world step."""
+    num_candidates: int = 8
+    """Candidates K the local planner proposes per decision."""
+    context_spacing_s: float = 0.25
+    """Seconds between context frames: the training data's spacing (RECON's 4 Hz), whatever the decision rate."""
+    replan_distance_m: float = 3.0
+    """Replan the global route when the robot strays farther than this from it."""
+    planning_time_s: float = 0.5
+    """Time budget of one global plan, seconds."""
+    cost_weight: float = 1.0
+    """w in the planner's cost per metre 1 + w·(−log p) of the global model's probability p."""
+    p_lethal: float = 0.05
+    """Probabilities below this are lethal in the planner's cost map."""
+    robot_radius_m: float = 0.3
+    """Cells this close to a lethal cell are lethal too (cost-map inflation); 0 disables it."""
+
+    def __post_init__(self) -> None:
+        for key in ("decision_hz", "control_hz", "num_candidates", "context_spacing_s", "planning_time_s"):
+            if not getattr(self, key) > 0:
+                raise HybridnavError(f"key '{key}' must be > 0, got {getattr(self, key)!r}")
+        for key in ("replan_distance_m", "cost_weight", "p_lethal", "robot_radius_m"):
+            if not getattr(self, key) >= 0:
+                raise HybridnavError(f"key '{key}' must be ≥ 0, got {getattr(self, key)!r}")
+
+
+STACK_KEYS = tuple(f.name for f in fields(StackConfig))

@@ -1,0 +1,242 @@
+"""The navigation stack: component objects glued together at a decision rate and a control rate.
+
+An observation flows one way: stack → local planner → selector → tracker → command. The stack's
+per-episode input is what a robot has (observations, its camera, the georeference of its odometry
+frame, its loop's tick and GNSS goals), plus an overhead map for a global model and, for ablation
+upper bounds only, PrivilegedInputs. It owns the planner's cost map, takes the input size and
+frame ids its local planner needs, and hands the tracker its control period.
+
+The stack is called after every observation (one world step); the tracker runs at most once per
+step, so control_hz above 1/step needs a faster loop. The planner replans for each new target,
+when the robot strays more than replan_distance_m from its route, or (while no route exists)
+every NO_ROUTE_RETRY_S.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from hybridnav.errors import HybridnavError
+from hybridnav.geometry import point_to_polyline, robot_to_world, world_to_robot
+from hybridnav.interfaces import GlobalModel, GlobalPlanner, LocalPlanner, LocalScene, SelectionContext, Selector, Tracker
+from hybridnav.nav.config import StackConfig
+from hybridnav.nav.frames import EPS, FrameHistory, image_tensor
+from hybridnav.nav.goals import GoalTracker
+from hybridnav.nav.privileged import PrivilegedInputs, PrivilegedObserver
+from hybridnav.planners.costmap import CostTransform, inflate
+from hybridnav.types import CameraModel, Candidates, Command, GeoReference, Observation, RasterMap, Route
+
+NO_ROUTE_RETRY_S = 2.0  # while the planner finds no route, ask again this often
+
+
+@dataclass(frozen=True)
+class Robot:
+    """What the robot knows about itself for one episode."""
+
+    camera: CameraModel  # the camera its observations come from
+    georef: GeoReference  # where its odometry frame lies on Earth (GNSS ↔ metres)
+    step_s: float  # seconds between two observations, i.e. between two act() calls
+
+
+@dataclass(frozen=True)
+class Mission:
+    """Where to go: GNSS waypoints, the last one the goal, and optionally what each one looks like."""
+
+    goals_latlon: np.ndarray  # (M, 2) lat, lon
+    waypoint_radius_m: float = 2.0  # an intermediate waypoint counts as reached this close (by the robot's estimate)
+    goal_images: Sequence[np.ndarray] | None = None  # (H, W, 3) uint8 view at each goal: image-goal navigation
+
+
+@dataclass
+class Decision:
+    """What the stack decided at one decision step; the recorder and tests read it."""
+
+    time: float
+    pose: np.ndarray
+    goal: np.ndarray
+    candidates: Candidates
+    chosen: int
+    path: np.ndarray  # (H+1, 2) world frame, starting at the robot
+
+
+@dataclass
+class Timings:
+    inference_ms: list[float] = field(default_factory=list)  # local planner, per decision
+    selection_ms: list[float] = field(default_factory=list)
+    planning_ms: list[float] = field(default_factory=list)  # global planner, per (re)plan
+    global_map_ms: float = 0.0
+
+
+def check_components(global_model: object | None, global_planner: object | None) -> None:
+    """The one rule on which components go together: a global planner plans on the global model's map."""
+    if global_planner is not None and global_model is None:
+        raise HybridnavError("global_planner needs a global_model (its cost map comes from the predicted "
+                             "probability map); add a global_model")
+
+
+def cost_from_probability(prob: RasterMap, config: StackConfig) -> RasterMap:
+    """The planner's cost map: cost per metre, inf lethal, inflated by the robot's radius."""
+    cost = CostTransform(config.cost_weight, config.p_lethal)(prob, "navigation stack global map")
+    return inflate(cost, config.robot_radius_m) if config.robot_radius_m > 0 else cost
+
+
+class NavigationStack:
+    """Built once from components, reset per episode (weights and solvers do not depend on the episode)."""
+
+    def __init__(self, local_planner: LocalPlanner, selector: Selector, tracker: Tracker,
+                 global_model: GlobalModel | None = None, global_planner: GlobalPlanner | None = None,
+                 config: StackConfig | None = None) -> None:
+        check_components(global_model, global_planner)
+        self.local_planner, self.selector, self.tracker = local_planner, selector, tracker
+        self.global_model, self.global_planner = global_model, global_planner
+        self.config = config or StackConfig()
+        size = local_planner.image_size
+        self.frames = (FrameHistory(int(local_planner.context_size), self.config.context_spacing_s, size)
+                       if size is not None else None)
+        self.episode = -1
+
+    @property
+    def needs_overhead(self) -> bool:
+        """Whether reset() needs an overhead map (the global model's input)."""
+        return self.global_model is not None
+
+    @property
+    def needs_privileged(self) -> bool:
+        """Whether reset() needs PrivilegedInputs: only for components that read simulator truth."""
+        return isinstance(self.global_model, PrivilegedObserver)
+
+    # ------------------------------------------------------------------ episode lifecycle
+    def reset(self, first: Observation, robot: Robot, mission: Mission, overhead: RasterMap | None = None,
+              privileged: PrivilegedInputs | None = None) -> None:
+        """Start an episode at observation `first`, towards the mission's GNSS goals."""
+        self.episode += 1
+        self.robot, self.mission = robot, mission
+        self.goals = GoalTracker(robot.georef, mission.goals_latlon, mission.waypoint_radius_m)
+        self.goal_images = None
+        if mission.goal_images is not None and self.frames is not None:
+            self.goal_images = [image_tensor(g, self.frames.size) for g in mission.goal_images]
+        self.decision_period = 1.0 / self.config.decision_hz
+        self.control_period = max(1.0 / self.config.control_hz, float(robot.step_s))
+        t0 = float(first.time)
+        if self.frames is not None:
+            self.frames.reset(self.episode, t0, self.decision_period)
+        self.next_decision = self.next_control = t0
+        self.path: np.ndarray | None = None
+        self.command_now = Command(0.0, 0.0)
+        self.route: Route | None = None
+        self.route_target = -1
+        self.last_plan_time = -np.inf
+        self.replans = 0
+        self.decision_count = 0
+        self.last_decision: Decision | None = None
+        self.timings = Timings()
+        self.tracker.reset(self.control_period)
+        self.prob_map: RasterMap | None = None
+        self.cost_map: RasterMap | None = None
+        if self.global_model is not None:
+            self._global_map(overhead, privileged)
+
+    def _global_map(self, overhead: RasterMap | None, privileged: PrivilegedInputs | None) -> None:
+        """The global model's probability map (the overhead map is static: once per episode) and its cost map."""
+        assert self.global_model is not None
+        name = type(self.global_model).__name__
+        if overhead is None:
+            raise HybridnavError(f"global model {name} needs an overhead map; pass overhead= to reset()")
+        start = time.perf_counter()
+        if isinstance(self.global_model, PrivilegedObserver):
+            if privileged is None:
+                raise HybridnavError(f"global model {name} reads simulator truth; pass privileged=PrivilegedInputs(...) "
+                                     "to reset() (simulation only), or use a global model that works from the overhead map")
+            self.global_model.observe_privileged(privileged)
+        self.prob_map = self.global_model.predict(overhead)
+        if self.global_planner is not None:
+            self.cost_map = cost_from_probability(self.prob_map, self.config)
+        self.timings.global_map_ms = (time.perf_counter() - start) * 1e3
+
+    def wants_image(self, t: float) -> bool:
+        """Whether the observation at time t needs a camera image (a capture or a decision is due then),
+        so a simulator can skip rendering the others, which dominates its cost."""
+        due = self.next_decision if self.frames is None else min(self.frames.next_capture, self.next_decision)
+        return t + EPS >= due
+
+    def act(self, obs: Observation) -> Command:
+        """Called with every new observation; returns the command to apply until the next one."""
+        t = float(obs.time)
+        if self.frames is not None and self.frames.due(t):
+            self.frames.capture(t, obs.rgb)
+        if t + EPS >= self.next_decision:
+            self._decide(obs)
+            while self.next_decision <= t + EPS:
+                self.next_decision += self.decision_period
+        if t + EPS >= self.next_control and self.path is not None:
+            self.command_now = self.tracker.command(np.asarray(obs.pose, dtype=np.float64),
+                                                    np.asarray(obs.velocity, dtype=np.float64), self.path)
+            while self.next_control <= t + EPS:
+                self.next_control += self.control_period
+        return self.command_now
+
+    def goal_estimate(self) -> np.ndarray:
+        """The current target in the odometry frame, as the robot estimates it from GNSS."""
+        return self.goals.estimate()
+
+    # ------------------------------------------------------------------ decision step
+    def _plan(self, pose: np.ndarray, goal: np.ndarray, t: float) -> None:
+        assert self.global_planner is not None and self.cost_map is not None
+        self.last_plan_time = t
+        start = time.perf_counter()
+        route = self.global_planner.plan(self.cost_map, pose[:2].copy(), goal.copy(), self.config.planning_time_s)
+        self.timings.planning_ms.append((time.perf_counter() - start) * 1e3)
+        self.route, self.route_target = route, self.goals.target
+        self.replans += 1
+
+    def _route(self, pose: np.ndarray, goal: np.ndarray, t: float) -> None:
+        if self.route is None or self.route_target != self.goals.target:
+            self._plan(pose, goal, t)
+        elif not self.route.found:  # no route yet: retry now and then, not at every decision
+            if t - self.last_plan_time >= NO_ROUTE_RETRY_S:
+                self._plan(pose, goal, t)
+        elif point_to_polyline(pose[:2], self.route.waypoints) > self.config.replan_distance_m:
+            self._plan(pose, goal, t)
+
+    def _planner_inputs(self, obs: Observation, pose: np.ndarray, goal: np.ndarray, t: float) -> dict[str, Any]:
+        """propose()'s arguments: frames and their ids for a planner that takes images, the scene for all."""
+        inputs: dict[str, Any] = {"context": None, "current": None, "goal": None, "frame_ids": None, "goal_id": None,
+                                  "scene": LocalScene(self.robot.camera, world_to_robot(goal, pose), obs.depth, t)}
+        if self.frames is not None:
+            # The current frame is this step's image (rendered for the decision), captured or not.
+            current, current_id = self.frames.current(t, obs.rgb)
+            context, context_ids = self.frames.context(t)
+            inputs.update(context=context, current=current, frame_ids=[*context_ids, current_id])
+            if self.goal_images is not None:
+                inputs.update(goal=self.goal_images[self.goals.target], goal_id=(self.episode, "goal", self.goals.target))
+        return inputs
+
+    def _decide(self, obs: Observation) -> None:
+        pose = np.asarray(obs.pose, dtype=np.float64)
+        goal = self.goals.update(pose, obs.gnss)
+        t = float(obs.time)
+        if self.global_planner is not None:
+            self._route(pose, goal, t)
+        inputs = self._planner_inputs(obs, pose, goal, t)
+        start = time.perf_counter()
+        with torch.inference_mode():
+            candidates = self.local_planner.propose(inputs.pop("context"), inputs.pop("current"), inputs.pop("goal"),
+                                                    self.config.num_candidates, **inputs)
+        mid = time.perf_counter()
+        chosen = int(self.selector.select(candidates, SelectionContext(pose, goal, self.prob_map, self.route)))
+        end = time.perf_counter()
+        self.timings.inference_ms.append((mid - start) * 1e3)
+        self.timings.selection_ms.append((end - mid) * 1e3)
+        if not 0 <= chosen < len(candidates):
+            raise HybridnavError(f"selector {type(self.selector).__name__} returned index {chosen} for "
+                                 f"{len(candidates)} candidates")
+        waypoints = np.asarray(candidates.waypoints[chosen], dtype=np.float64)
+        self.path = np.vstack([pose[None, :2], robot_to_world(waypoints[:, :2], pose)])
+        self.decision_count += 1
+        self.last_decision = Decision(t, pose.copy(), goal.copy(), candidates, chosen, self.path)

@@ -1,0 +1,105 @@
+"""Layering: an observation goes world → stack → model → selector → tracker → command, never back up.
+
+Read from the source with ast (every import, lazy ones included, followed transitively through the
+repository's own modules), so a rule breaks in this test, not in a robot's environment.
+"""
+
+from __future__ import annotations
+
+import ast
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FOLDERS = {"hybridnav.eval": "eval", "hybridnav.planners": "planners", "hybridnav.baselines": "baselines",
+           "hybridnav": "hybridnav"}
+
+
+def _source(module: str) -> Path | None:
+    """The file of a repository module, or None for anything else (numpy, torch, …)."""
+    for prefix, folder in FOLDERS.items():
+        if module == prefix or module.startswith(prefix + "."):
+            base = ROOT / folder / Path(*module[len(prefix):].lstrip(".").split(".")) if module != prefix \
+                else ROOT / folder
+            for path in (base.with_suffix(".py"), base / "__init__.py"):
+                if path.is_file():
+                    return path
+    return None
+
+
+def _module(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = [p for p in rel.parts if p != "__init__"]
+    top = {"eval": "hybridnav.eval", "planners": "hybridnav.planners", "baselines": "hybridnav.baselines"}
+    return ".".join([top.get(parts[0], parts[0]), *parts[1:]])
+
+
+@cache
+def direct_imports(module: str) -> frozenset[str]:
+    path = _source(module)
+    if path is None:
+        return frozenset()
+    names: set[str] = set()
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[:len(package.split(".")) - node.level + 1] + ([base] if base else []))
+            names.add(base)
+            names.update(f"{base}.{a.name}" for a in node.names if _source(f"{base}.{a.name}"))
+    return frozenset(names)
+
+
+def reachable(module: str) -> set[str]:
+    """Every module `module` imports, directly or through the repository's own modules."""
+    seen, todo = set(), [module]
+    while todo:
+        for name in direct_imports(todo.pop()):
+            parents = [".".join(name.split(".")[:i]) for i in range(1, name.count(".") + 2)]
+            for mod in parents:
+                if mod not in seen:
+                    seen.add(mod)
+                    todo.append(mod)
+    return seen
+
+
+def _modules(folder: str) -> list[str]:
+    return sorted(_module(p) for p in (ROOT / folder).rglob("*.py"))
+
+
+def _forbidden(found: set[str], prefixes: tuple[str, ...]) -> list[str]:
+    return sorted(m for m in found if any(m == p or m.startswith(p + ".") for p in prefixes))
+
+
+@pytest.mark.parametrize("module", _modules("hybridnav/nav"))
+def test_the_stack_imports_neither_the_harness_nor_the_simulator(module):
+    assert _forbidden(reachable(module), ("hybridnav.eval", "eval", "hybridnav.sim")) == []
+
+
+@pytest.mark.parametrize("module", _modules("hybridnav/models") + _modules("baselines"))
+def test_models_do_not_import_the_simulator(module):
+    assert _forbidden(reachable(module), ("hybridnav.sim",)) == []
+
+
+def test_nothing_imports_the_top_level_folder_names():
+    """eval, planners and baselines exist only as hybridnav.eval, hybridnav.planners, hybridnav.baselines."""
+    offenders = []
+    for folder in ("hybridnav", "eval", "planners", "baselines", "tests", "benchmarks", "docs"):
+        for path in (ROOT / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                    [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+                offenders += [f"{path.relative_to(ROOT)}: {n}" for n in names
+                              if n.split(".")[0] in ("eval", "planners", "baselines")]
+    assert offenders == []
+
+
+def test_the_rules_see_a_known_import():
+    """Guards the checker itself: the stack does reach the cost map through the planners package."""
+    assert "hybridnav.planners.costmap" in reachable("hybridnav.nav.stack")
+    assert "hybridnav.sim.world" in reachable("hybridnav.cli.world")
