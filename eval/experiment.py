@@ -27,7 +27,12 @@
     time_limit_s = 60
     world = { gnss_noise_m = 1.0 }     # degradation knobs override [world]
 
-Every error names the file and the key, so a typo fails in a second rather than an hour into a sweep.
+Every key, with its type, default and meaning, is listed in docs/experiments.md, generated from the
+dataclasses below and the components' signatures (hybridnav.eval.schema_doc). Tables are checked by
+the one signature and type-hint checker components use (hybridnav.schema), so every default lives
+once, in the dataclass or signature that uses it. Relative paths (checkpoints, plugin .py files)
+resolve against the experiment file's own folder, not the current directory. Every error names the
+file and the key, so a typo fails in a second rather than an hour into a sweep.
 """
 
 from __future__ import annotations
@@ -38,14 +43,16 @@ import importlib.util
 import json
 import os
 import sys
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from hybridnav.config import ComponentSpec, check_params, check_table, load_toml, parse_component
+from hybridnav.config import ComponentSpec, load_toml, parse_component, resolve_path
 from hybridnav.errors import HybridnavError
 from hybridnav.nav.config import STACK_KEYS, StackConfig
 from hybridnav.nav.stack import check_components
+from hybridnav.registry import get
+from hybridnav.schema import Schema, check_params, schema_of
 
 # MuJoCo picks its GL backend when first imported, which loading a world component does: offscreen
 # EGL unless the user chose otherwise (sweep workers import this module first too).
@@ -64,13 +71,20 @@ class AgentSpec:
     """One navigation stack: registry components plus the settings that glue them (StackConfig)."""
 
     name: str
+    """Unique label of the agent in the store and the reports."""
     local_model: ComponentSpec
+    """Local planner: a registry name or a table of its parameters; `checkpoint = "DIR"` there loads trained weights instead."""
     selector: ComponentSpec
+    """Picks one of the local planner's candidates."""
     tracker: ComponentSpec
+    """Follows the chosen path at control_hz."""
     checkpoint: str | None = None  # trained local-model directory; None = random init (flagged in reports)
     global_model: ComponentSpec | None = None
+    """Overhead map → traversability probability; none: the stack plans without a map."""
     global_planner: ComponentSpec | None = None
-    goal_image: bool = False  # give the local model the camera view at each goal (GNM needs one)
+    """Route over the global model's cost map (needs a global_model)."""
+    goal_image: bool = False
+    """Give the local planner the camera view at each goal (GNM needs one)."""
     stack: StackConfig = field(default_factory=StackConfig)
 
     def __post_init__(self) -> None:
@@ -94,20 +108,52 @@ class ScenarioSpec:
     """How episodes are drawn; `world` holds degradation knobs that override the experiment's world."""
 
     name: str
+    """Unique label of the scenario in the store and the reports."""
     kind: str = "exploration"
+    """"exploration" (one GNSS goal) or "route" (GNSS waypoints with sharp turns)."""
     difficulty: str | None = None
+    """Table II band of the start–goal distance: "easy" 4–10 m, "medium" 10–20 m, "hard" 20–30 m; sets min/max_distance_m unless given."""
     min_distance_m: float = 4.0
+    """Exploration: shortest straight-line start–goal distance."""
     max_distance_m: float = 10.0
+    """Exploration: longest straight-line start–goal distance."""
     route_length_m: float = 65.0
+    """Route: total length of the straight legs."""
     leg_min_m: float = 8.0
+    """Route: shortest leg."""
     leg_max_m: float = 16.0
+    """Route: longest leg."""
     min_turn_deg: float = 60.0
-    canopy_target: float = 0.3  # share of the route to lay under tree canopy (hidden from the overhead map)
+    """Route: sharpest turns are at least this (up to 120°)."""
+    canopy_target: float = 0.3
+    """Route: share of the route to lay under tree canopy (hidden from the overhead map), in [0, 1]."""
     time_limit_s: float = 60.0
+    """Simulated seconds before an episode ends unsuccessful."""
     success_radius_m: float = 2.0
+    """The final goal counts as reached this close (true position)."""
     waypoint_radius_m: float = 2.0
+    """Intermediate waypoints count as reached this close (robot's estimate for the stack, true position for the metric)."""
     stop_on_collision: bool = False
+    """End the episode at its first collision."""
     world: dict[str, Any] = field(default_factory=dict)
+    """World parameters overriding [world] in this scenario (degradation knobs such as gnss_noise_m)."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in SCENARIO_KINDS:
+            raise HybridnavError(f"key 'kind' must be one of {', '.join(SCENARIO_KINDS)}, got {self.kind!r}")
+        if self.difficulty is not None and self.difficulty not in DIFFICULTY_BANDS:
+            raise HybridnavError(f"key 'difficulty' must be one of {', '.join(DIFFICULTY_BANDS)}, "
+                                 f"got {self.difficulty!r}")
+        for key in ("time_limit_s", "success_radius_m", "waypoint_radius_m", "route_length_m", "leg_min_m",
+                    "leg_max_m"):
+            if not getattr(self, key) > 0:
+                raise HybridnavError(f"key '{key}' must be > 0, got {getattr(self, key)!r}")
+        if self.min_distance_m >= self.max_distance_m:
+            raise HybridnavError("key 'min_distance_m' must be below 'max_distance_m'")
+        if not 0.0 <= self.canopy_target <= 1.0:
+            raise HybridnavError("key 'canopy_target' must be a share in [0, 1]")
+        if self.leg_min_m > self.leg_max_m:
+            raise HybridnavError("key 'leg_min_m' must not exceed 'leg_max_m'")
 
     def sampling_key(self) -> str:
         """What decides start and goals; scenarios differing only in degradation knobs draw the same episodes."""
@@ -157,7 +203,7 @@ class Experiment:
     agents: tuple[AgentSpec, ...]
     scenarios: tuple[ScenarioSpec, ...]
     reference_planner: ComponentSpec | None
-    episode_timeout_s: float = 1800.0
+    episode_timeout_s: float
 
     def world_for(self, scenario: ScenarioSpec, seed: int) -> ComponentSpec:
         params = {**self.world.params, **scenario.world}
@@ -188,18 +234,54 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
-EXPERIMENT_FIELDS = {"name": str, "seeds": int | list[int], "worlds": int, "plugins": list[str],
-                     "reference_planner": str | dict | None, "episode_timeout_s": float}
-AGENT_FIELDS = {"name": str, "local_model": str | dict, "global_model": str | dict, "global_planner": str | dict,
-                "selector": str | dict, "tracker": str | dict, "decision_hz": float, "control_hz": float,
-                "num_candidates": int, "context_spacing_s": float, "replan_distance_m": float,
-                "planning_time_s": float, "cost_weight": float, "p_lethal": float, "robot_radius_m": float,
-                "goal_image": bool}
-SCENARIO_FIELDS = {"name": str, "kind": str, "difficulty": str, "min_distance_m": float, "max_distance_m": float,
-                   "route_length_m": float, "leg_min_m": float, "leg_max_m": float, "min_turn_deg": float,
-                   "canopy_target": float,
-                   "time_limit_s": float, "success_radius_m": float, "waypoint_radius_m": float,
-                   "stop_on_collision": bool, "world": dict}
+@dataclass(frozen=True)
+class ExperimentSettings:
+    """The [experiment] table."""
+
+    name: str = ""
+    """Label of the sweep in the store and reports; empty: the file's name."""
+    seeds: int | list[int] = 3
+    """A count (seeds 0 … n−1) or an explicit list of distinct seeds; every agent × scenario runs each."""
+    worlds: int = 1
+    """Distinct terrains; seed s runs in terrain world_seed + s % worlds."""
+    plugins: list[str] = field(default_factory=list)
+    """Modules that register extra components, imported in every worker: dotted names, or .py files relative to this file."""
+    reference_planner: str | dict[str, Any] = "grid-astar"
+    """Exact global planner that checks goals are reachable and gives SPL's shortest path; "" checks straight lines only."""
+    episode_timeout_s: float = 1800.0
+    """Wall-clock seconds before a hung episode is stored as failed (0: never)."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.seeds, int) and self.seeds < 1:
+            raise HybridnavError("key 'seeds' must be ≥ 1 (a count) or a list of ints")
+        if isinstance(self.seeds, list) and (not self.seeds or len(set(self.seeds)) != len(self.seeds)):
+            raise HybridnavError("key 'seeds' must be a non-empty list of distinct ints")
+        if self.worlds < 1:
+            raise HybridnavError("key 'worlds' must be ≥ 1")
+        if self.episode_timeout_s < 0:
+            raise HybridnavError("key 'episode_timeout_s' must be ≥ 0 (0 disables it)")
+
+
+@dataclass(frozen=True)
+class ExperimentFile:
+    """The tables of an experiment file."""
+
+    world: str | dict[str, Any]
+    """[world]: the world component, a registry name or a table with its parameters."""
+    agents: list[dict[str, Any]]
+    """[[agents]]: one table per agent, keys below."""
+    scenarios: list[dict[str, Any]]
+    """[[scenarios]]: one table per scenario, keys below."""
+    experiment: dict[str, Any] = field(default_factory=dict)
+    """[experiment]: sweep settings, keys below."""
+
+
+def agent_schema() -> Schema:
+    """An [[agents]] table's keys: AgentSpec's own (components as names or tables) and StackConfig's."""
+    own = schema_of(AgentSpec).without("stack", "checkpoint")
+    keys = {name: replace(key, type=str | dict[str, Any]) if name in COMPONENT_KEYS else key
+            for name, key in own.keys.items()}
+    return Schema({**keys, **schema_of(StackConfig).keys})
 
 
 def import_plugins(plugins: tuple[str, ...] | list[str]) -> None:
@@ -226,13 +308,8 @@ def import_plugins(plugins: tuple[str, ...] | list[str]) -> None:
             raise HybridnavError(f"plugin '{ref}' could not be imported ({exc}); fix [experiment] plugins") from exc
 
 
-def _positive(table: dict[str, Any], key: str, where: str) -> None:
-    if key in table and not table[key] > 0:
-        raise HybridnavError(f"{where}: key '{key}' must be > 0, got {table[key]!r}")
-
-
-def _agent(table: Any, where: str) -> AgentSpec:
-    check_table(table, AGENT_FIELDS, where, required=("name", "local_model", "selector", "tracker"))
+def _agent(table: Any, where: str, base: Path) -> AgentSpec:
+    table = agent_schema().check(table, where)
     local = table["local_model"]
     local = {"name": local} if isinstance(local, str) else dict(local)
     checkpoint = local.pop("checkpoint", None)
@@ -243,45 +320,29 @@ def _agent(table: Any, where: str) -> AgentSpec:
         if extra:
             raise HybridnavError(f"{where}.local_model: a checkpoint rebuilds its own parameters; remove key "
                                  f"'{extra[0]}' or drop 'checkpoint'")
-        checkpoint = str(Path(checkpoint).resolve())
-    specs: dict[str, ComponentSpec | None] = {}
-    for key in COMPONENT_KEYS:
-        value = local if key == "local_model" else table.get(key)
-        specs[key] = parse_component(key, value, f"{where}.{key}") if value is not None else None
+        checkpoint = resolve_path(checkpoint, base)
+    specs = {key: parse_component(key, local if key == "local_model" else table[key], f"{where}.{key}", base)
+             for key in COMPONENT_KEYS if key in table}
+    rest = {k: v for k, v in table.items() if k not in COMPONENT_KEYS and k not in STACK_KEYS}
     try:
-        stack = StackConfig(**{k: table[k] for k in STACK_KEYS if k in table})
-        return AgentSpec(name=table["name"], checkpoint=checkpoint, goal_image=table.get("goal_image", False),
-                         stack=stack, **specs)  # type: ignore[arg-type]
+        stack = StackConfig(**{k: v for k, v in table.items() if k in STACK_KEYS})
+        return AgentSpec(checkpoint=checkpoint, stack=stack, **specs, **rest)
     except HybridnavError as exc:
         raise HybridnavError(f"{where}: {exc}") from exc
 
 
 def _scenario(table: Any, where: str, world: ComponentSpec) -> ScenarioSpec:
-    check_table(table, SCENARIO_FIELDS, where, required=("name",))
-    table = dict(table)
-    kind = table.get("kind", "exploration")
-    if kind not in SCENARIO_KINDS:
-        raise HybridnavError(f"{where}: key 'kind' must be one of {', '.join(SCENARIO_KINDS)}, got {kind!r}")
-    difficulty = table.get("difficulty")
-    if difficulty is not None:
-        if difficulty not in DIFFICULTY_BANDS:
-            raise HybridnavError(f"{where}: key 'difficulty' must be one of {', '.join(DIFFICULTY_BANDS)}, "
-                                 f"got {difficulty!r}")
-        lo, hi = DIFFICULTY_BANDS[difficulty]
+    table = dict(schema_of(ScenarioSpec).check(table, where))
+    if table.get("difficulty") in DIFFICULTY_BANDS:
+        lo, hi = DIFFICULTY_BANDS[table["difficulty"]]
         table.setdefault("min_distance_m", lo)
         table.setdefault("max_distance_m", hi)
-    for key in ("time_limit_s", "success_radius_m", "waypoint_radius_m", "route_length_m", "leg_min_m", "leg_max_m"):
-        _positive(table, key, where)
-    if table.get("min_distance_m", 4.0) >= table.get("max_distance_m", 10.0):
-        raise HybridnavError(f"{where}: key 'min_distance_m' must be below 'max_distance_m'")
-    if not 0.0 <= table.get("canopy_target", 0.3) <= 1.0:
-        raise HybridnavError(f"{where}: key 'canopy_target' must be a share in [0, 1]")
-    if table.get("leg_min_m", 8.0) > table.get("leg_max_m", 16.0):
-        raise HybridnavError(f"{where}: key 'leg_min_m' must not exceed 'leg_max_m'")
-    from hybridnav.registry import get
-
-    check_params(get("world", world.name), {**world.params, **table.get("world", {})}, f"{where}.world")
-    return ScenarioSpec(**table)
+    try:
+        spec = ScenarioSpec(**table)
+    except HybridnavError as exc:
+        raise HybridnavError(f"{where}: {exc}") from exc
+    check_params(get("world", world.name), {**world.params, **spec.world}, f"{where}.world")
+    return spec
 
 
 def load_experiment(path: str | Path) -> Experiment:
@@ -290,34 +351,24 @@ def load_experiment(path: str | Path) -> Experiment:
 
 
 def parse_experiment(doc: dict[str, Any], path: Path) -> Experiment:
-    """Validate an experiment given as the TOML's tables (e.g. built by `hybridnav reproduce`);
-    `path` names it in errors and relative paths in it resolve against the working directory."""
-    check_table(doc, {"experiment": dict, "world": str | dict, "agents": list, "scenarios": list}, str(path),
-                required=("world", "agents", "scenarios"))
-    head = check_table(doc.get("experiment", {}), EXPERIMENT_FIELDS, f"{path}: [experiment]")
-    plugins = tuple(str(Path(p).resolve()) if p.endswith(".py") else p for p in head.get("plugins", []))
+    """Validate an experiment given as the TOML's tables (e.g. built by `hybridnav reproduce`); `path`
+    names it in errors, and relative paths in it resolve against its folder."""
+    base = path.resolve().parent
+    schema_of(ExperimentFile).check(doc, str(path))
+    where = f"{path}: [experiment]"
+    try:
+        head = ExperimentSettings(**schema_of(ExperimentSettings).check(doc.get("experiment", {}), where))
+    except HybridnavError as exc:
+        raise HybridnavError(f"{where} {exc}") from exc
+    plugins = tuple(resolve_path(p, base) if p.endswith(".py") else p for p in head.plugins)
     import_plugins(plugins)
-    seeds_value = head.get("seeds", 3)
-    if isinstance(seeds_value, int):
-        if seeds_value < 1:
-            raise HybridnavError(f"{path}: [experiment] key 'seeds' must be ≥ 1 (a count) or a list of ints")
-        seeds = tuple(range(seeds_value))
-    else:
-        seeds = tuple(seeds_value)
-        if not seeds or len(set(seeds)) != len(seeds):
-            raise HybridnavError(f"{path}: [experiment] key 'seeds' must be a non-empty list of distinct ints")
-    worlds = head.get("worlds", 1)
-    if worlds < 1:
-        raise HybridnavError(f"{path}: [experiment] key 'worlds' must be ≥ 1")
-    world = parse_component("world", doc["world"], f"{path}: [world]")
-    if worlds > 1:
-        from hybridnav.registry import get
-
-        check_params(get("world", world.name), {**world.params, "world_seed": 0}, f"{path}: [experiment] worlds")
-    ref = head.get("reference_planner", "grid-astar")
-    reference = parse_component("global_planner", ref, f"{path}: [experiment] reference_planner") if ref else None
-
-    agents = tuple(_agent(t, f"{path}: agents[{i}]") for i, t in enumerate(doc["agents"]))
+    seeds = tuple(range(head.seeds)) if isinstance(head.seeds, int) else tuple(head.seeds)
+    world = parse_component("world", doc["world"], f"{path}: [world]", base)
+    if head.worlds > 1:
+        check_params(get("world", world.name), {**world.params, "world_seed": 0}, f"{where} worlds")
+    ref = head.reference_planner
+    reference = parse_component("global_planner", ref, f"{where} reference_planner", base) if ref else None
+    agents = tuple(_agent(t, f"{path}: agents[{i}]", base) for i, t in enumerate(doc["agents"]))
     scenarios = tuple(_scenario(t, f"{path}: scenarios[{i}]", world) for i, t in enumerate(doc["scenarios"]))
     for label, items in (("agents", agents), ("scenarios", scenarios)):
         if not items:
@@ -326,8 +377,5 @@ def parse_experiment(doc: dict[str, Any], path: Path) -> Experiment:
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise HybridnavError(f"{path}: {label} names must be unique; repeated: {', '.join(sorted(dup))}")
-    timeout = head.get("episode_timeout_s", 1800.0)
-    if timeout < 0:
-        raise HybridnavError(f"{path}: [experiment] key 'episode_timeout_s' must be ≥ 0 (0 disables it)")
-    return Experiment(head.get("name", path.stem), str(path), seeds, worlds, plugins, world, agents, scenarios,
-                      reference, float(timeout))
+    return Experiment(head.name or path.stem, str(path), seeds, head.worlds, plugins, world, agents, scenarios,
+                      reference, float(head.episode_timeout_s))

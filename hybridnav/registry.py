@@ -12,6 +12,7 @@ from importlib.metadata import entry_points
 from typing import Any, TypeVar
 
 from hybridnav.errors import HybridnavError
+from hybridnav.schema import check_params
 
 KINDS: dict[str, str] = {
     "world": "hybridnav.worlds",
@@ -72,8 +73,6 @@ def get(kind: str, name: str) -> Callable[..., Any]:
 
 def create(kind: str, name: str, **params: Any) -> Any:
     """Build a component; parameters are checked against the factory's signature first."""
-    from hybridnav.config import check_params
-
     factory = get(kind, name)
     check_params(factory, params, where=f"{kind} '{name}'")
     return factory(**params)

@@ -23,7 +23,6 @@ from hybridnav.eval.store import ResultStore
 from hybridnav.eval.sweep import run_sweep
 from hybridnav.errors import HybridnavError
 
-ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 
 AGENT = """
@@ -116,6 +115,10 @@ def test_metrics_on_hand_made_trajectory() -> None:
     (lambda s: s.replace('{ name = "fake-fan" }', '{ name = "fake-fan", checkpoint = "c", horizon = 3 }'), "horizon"),
     (lambda s: s.replace('tracker = "fake-pursuit"', 'tracker = "fake-pursuit"\nglobal_planner = "fake-grid"'),
      "global_model"),
+    (lambda s: s.replace('tracker = "fake-pursuit"', 'tracker = "fake-pursuit"\ndecison_hz = 2.0'), "decision_hz"),
+    (lambda s: s.replace('tracker = "fake-pursuit"', 'tracker = "fake-pursuit"\ncontrol_hz = "fast"'),
+     "'control_hz' must be float"),
+    (lambda s: s.replace('tracker = "fake-pursuit"', 'tracker = "fake-pursuit"\ncontrol_hz = 0'), "'control_hz' must be > 0"),
 ])
 def test_config_errors_name_file_and_key(tmp_path: Path, mutate, message: str) -> None:
     path = write_config(tmp_path, agent("a"))
@@ -130,7 +133,7 @@ def test_cli_reports_config_error_in_one_line(tmp_path: Path) -> None:
     path = write_config(tmp_path, agent("a"))
     path.write_text(path.read_text().replace("time_limit_s = 12", "time_limit_s = 12\nspeed = 3"))
     proc = subprocess.run([PY, "-m", "hybridnav.cli.main", "eval", "run", str(path), "--out", str(tmp_path / "o")],
-                          capture_output=True, text=True, timeout=120, cwd=ROOT)
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "speed" in lines[0] and str(path) in lines[0]
@@ -197,7 +200,7 @@ def test_resume_after_kill_completes_without_duplicates(tmp_path: Path) -> None:
     path = write_config(tmp_path, agent("slow", delay_s=0.01), seeds=6)
     out = tmp_path / "o"
     cmd = [PY, "-m", "hybridnav.cli.main", "eval", "run", str(path), "--out", str(out), "--workers", "1"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     deadline = time.time() + 90
     try:
@@ -347,3 +350,15 @@ def test_hung_episode_fails_on_wall_clock_limit(tmp_path: Path) -> None:
     assert rows["hangs"].status == "failed" and "wall-clock limit of 1 s" in rows["hangs"].error
     assert rows["ok"].status == "ok" and summary["failed"] == 1
     assert time.perf_counter() - start < 10
+
+
+def test_relative_paths_resolve_against_the_experiment_files_folder(tmp_path: Path, monkeypatch) -> None:
+    folder = tmp_path / "experiments" / "sweep"
+    folder.mkdir(parents=True)
+    path = write_config(folder, agent("a", checkpoint="ckpt/lbpm"))
+    path.write_text(path.read_text().replace(f'plugins = ["{fakes.FAKES}"]',
+                                             f'plugins = ["{os.path.relpath(fakes.FAKES, folder)}"]'))
+    monkeypatch.chdir(tmp_path)  # anywhere but the file's folder
+    exp = load_experiment(path.relative_to(tmp_path))
+    assert exp.agents[0].checkpoint == str(folder / "ckpt" / "lbpm")
+    assert exp.plugins == (str(Path(fakes.FAKES).resolve()),)

@@ -7,9 +7,10 @@ from pathlib import Path
 import pytest
 
 from hybridnav import registry
-from hybridnav.config import check_params, load_toml, parse_component
+from hybridnav.config import load_toml, parse_component
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import Tracker
+from hybridnav.schema import check_params
 from hybridnav.types import Command
 
 PLUGIN_DIR = Path(__file__).parent / "plugin_pkg"
@@ -19,7 +20,7 @@ class _Hold(Tracker):
     def __init__(self, speed: float = 0.5, horizon: int = 3, label: str | None = None) -> None:
         self.speed = speed
 
-    def reset(self) -> None:
+    def reset(self, control_period: float) -> None:
         pass
 
     def command(self, pose, velocity, path):

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hybridnav.config import check_params
+from hybridnav.schema import check_params
 from hybridnav.control.mpc import MPCTracker
 from hybridnav.control.paths import project
 from hybridnav.control.pd import PDTracker

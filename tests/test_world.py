@@ -12,7 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from hybridnav import registry  # noqa: E402
 from hybridnav.cli.main import main  # noqa: E402
-from hybridnav.config import check_params  # noqa: E402
+from hybridnav.schema import check_params  # noqa: E402
 from hybridnav.errors import HybridnavError  # noqa: E402
 from hybridnav.geometry import robot_to_world  # noqa: E402
 from hybridnav.sim.terrain import Ground  # noqa: E402

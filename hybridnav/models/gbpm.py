@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -228,7 +229,7 @@ class GBPMGlobalModel(GlobalModel):
     AMX, probabilities within ~1e-3 of fp32; benchmarks/bench_gbpm.py).
     """
 
-    def __init__(self, checkpoint: str = "", tile: int = 256, overlap: int = 64, device: str = "auto",
+    def __init__(self, checkpoint: str | Path = "", tile: int = 256, overlap: int = 64, device: str = "auto",
                  batch_size: int = 4, bf16: bool = False) -> None:
         if not checkpoint:
             raise HybridnavError("global_model 'gbpm': key 'checkpoint' is empty; set it to the directory written by "

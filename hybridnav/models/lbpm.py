@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 from collections import OrderedDict
 from collections.abc import Hashable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,7 +56,7 @@ class LBPM(nn.Module, LearnedLocalModel):
                  camera: dict[str, Any] | None = None, lambda_action: float = 1.0, beta_kl: float = 1e-3,
                  depth_supervision: bool = False, lambda_depth: float = 1.0, max_distance: float = 20.0,
                  gnss_scale: float = 10.0, embed_dim: int = 256, lift_channels: int = 128,
-                 fuse_channels: int = 128, drop_path_rate: float = 0.0, trunk_weights: str | None = None,
+                 fuse_channels: int = 128, drop_path_rate: float = 0.0, trunk_weights: str | Path | None = None,
                  cache_size: int = 16) -> None:
         super().__init__()
         if context_size < 0 or horizon < 1 or latent_dim < 1 or max_distance <= 0 or gnss_scale <= 0 or cache_size < 0:
