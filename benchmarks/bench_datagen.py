@@ -13,7 +13,6 @@ the breakdown says where it goes.
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ import numpy as np
 from hybridnav.data.explore import ExploreConfig, Explorer
 from hybridnav.data.images import encode_jpeg
 from hybridnav.data.recon import write_recon
+from hybridnav.gl import choose_gl_backend
 from hybridnav.types import Command
 
 
@@ -33,7 +33,7 @@ def main() -> None:
     parser.add_argument("--size", type=float, default=200.0, help="world size in metres")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    choose_gl_backend()
     from hybridnav.sim.world import MujocoOutdoorWorld
 
     record_dt = ExploreConfig().record_dt

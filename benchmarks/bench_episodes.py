@@ -14,7 +14,9 @@ import os
 import tempfile
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from hybridnav.gl import choose_gl_backend
+
+choose_gl_backend()
 
 import numpy as np  # noqa: E402
 

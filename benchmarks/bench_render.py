@@ -15,7 +15,9 @@ import os
 import statistics
 import time
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from hybridnav.gl import choose_gl_backend
+
+choose_gl_backend()
 
 import mujoco  # noqa: E402
 

@@ -29,6 +29,7 @@ from hybridnav.eval.agent import Agent, build_agent
 from hybridnav.eval.experiment import AgentSpec, EpisodeTask, ScenarioSpec, import_plugins
 from hybridnav.eval.metrics import episode_metrics
 from hybridnav.eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
+from hybridnav.gl import choose_gl_backend
 from hybridnav.interfaces import World
 from hybridnav.nav.privileged import PrivilegedInputs
 from hybridnav.nav.stack import Mission, Robot
@@ -125,11 +126,13 @@ def downsample(traj: np.ndarray, period: float = TRAJECTORY_PERIOD_S) -> list[li
 
 # ---------------------------------------------------------------------------------------- worker side
 def _prepare_process(plugins: tuple[str, ...]) -> None:
-    """One torch thread per worker (workers are the parallelism), plugin components."""
+    """Headless GL before any world imports MuJoCo, one torch thread per worker (workers are the
+    parallelism), plugin components. Ray workers do not inherit the parent's environment."""
     global _prepared
     if not _prepared:
         import torch
 
+        choose_gl_backend()
         torch.set_num_threads(1)
         _prepared = True
     import_plugins(plugins)

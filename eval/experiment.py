@@ -41,7 +41,6 @@ import hashlib
 import importlib
 import importlib.util
 import json
-import os
 import sys
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -53,10 +52,6 @@ from hybridnav.nav.config import STACK_KEYS, StackConfig
 from hybridnav.nav.stack import check_components
 from hybridnav.registry import get
 from hybridnav.schema import Schema, check_params, schema_of
-
-# MuJoCo picks its GL backend when first imported, which loading a world component does: offscreen
-# EGL unless the user chose otherwise (sweep workers import this module first too).
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 # Straight-line start→goal bands of the paper's single-target exploration (Table II), in metres.
 DIFFICULTY_BANDS: dict[str, tuple[float, float]] = {"easy": (4.0, 10.0), "medium": (10.0, 20.0), "hard": (20.0, 30.0)}

@@ -23,7 +23,6 @@ beside it, plus table1.json with the raw counts.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 from collections.abc import Sequence
@@ -233,25 +232,3 @@ def run_offline(data_dir: str | Path, models: dict[str, Path], out_dir: str | Pa
              f"recordings; split {Path(data_dir) / 'split.json'})"]
     write_tables(rows, Path(out_dir), notes)
     return rows
-
-
-def register(verbs: argparse._SubParsersAction) -> None:
-    p = verbs.add_parser("offline", help="Table I: far/close and distance accuracy of local models on the test split")
-    p.add_argument("--data", required=True, help="dataset directory (generated, RECON .hdf5 or visualnav)")
-    p.add_argument("--models", required=True, nargs="+", metavar="NAME=CKPT_DIR",
-                   help="checkpoints to score, e.g. gnm=runs/gnm viking=runs/viking lbpm=runs/lbpm")
-    p.add_argument("--out", required=True, help="directory for table1.md, table1.csv and table1.json")
-    p.add_argument("--dataset", choices=["recon-hdf5", "generated", "visualnav"], default=None,
-                   help="dataset format (default: detected)")
-    p.add_argument("--device", default="auto", help="auto (CUDA when available), cpu or cuda")
-    p.add_argument("--seed", type=int, default=0, help="split and sample seed; must match training (default 0)")
-    p.set_defaults(func=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    models = parse_models(args.models)
-    run_offline(args.data, models, args.out, args.dataset, args.device, args.seed)
-    out = Path(args.out)
-    print((out / "table1.md").read_text(encoding="utf-8"))
-    print(f"wrote {out / 'table1.md'}, {out / 'table1.csv'} and {out / 'table1.json'}")
-    return 0

@@ -1,4 +1,4 @@
-"""`hybridnav eval report DIR --out DIR`: the paper's closed-loop tables and more, from a result store.
+"""The paper's closed-loop tables and more, from a result store (`hybridnav eval report DIR --out DIR`).
 
 Tables II (success per difficulty, Wilson 95% intervals) and III (average displacement and velocity,
 bootstrap 95% intervals) use the exploration scenarios without degradation knobs, with the paper's
@@ -11,7 +11,6 @@ Python API: `write_report(store_dir, out_dir) -> Path` of report.md.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 from collections import defaultdict
@@ -369,16 +368,3 @@ def _write_episodes_csv(rows: list[EpisodeRow], path: Path) -> None:
         writer.writerow(["agent", "scenario", "seed", "status", "error", *keys])
         for r in rows:
             writer.writerow([r.agent, r.scenario, r.seed, r.status, r.error or "", *[r.metrics.get(k) for k in keys]])
-
-
-def _cmd(args: argparse.Namespace) -> int:
-    path = write_report(args.dir, args.out)
-    print(f"report written to {path}")
-    return 0
-
-
-def register(verbs: argparse._SubParsersAction) -> None:
-    p = verbs.add_parser("report", help="Tables II/III, ablations and plots from a sweep's result store")
-    p.add_argument("dir", help="the --out directory of `hybridnav eval run`")
-    p.add_argument("--out", required=True, help="directory for report.md, CSV tables and PNG plots")
-    p.set_defaults(func=_cmd)

@@ -1,11 +1,10 @@
-"""`hybridnav eval run CONFIG --out DIR`: every agent × scenario × seed, resumable, into a result store.
+"""Closed-loop sweeps: every agent × scenario × seed, resumable, into a result store.
 
-Python API for other commands (e.g. `hybridnav reproduce`): `run_sweep(experiment, out_dir, ...)`.
+`run_sweep(experiment, out_dir, ...)` is what `hybridnav eval run` and `hybridnav reproduce` call.
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -74,28 +73,5 @@ def run_sweep(experiment: Experiment | str | Path, out_dir: str | Path, executor
     ran = counts["ok"] + counts["failed"]
     return {"store": str(store.path), "total": len(tasks), "skipped": len(done), "ran": ran, **counts,
             "failures": failures, "elapsed_s": elapsed,
-            "episodes_per_min": 60.0 * ran / elapsed if ran and elapsed > 0 else float("nan")}
-
-
-def _cmd(args: argparse.Namespace) -> int:
-    summary = run_sweep(args.config, args.out, args.executor, args.workers, args.record, args.ray_address,
-                        args.retry_failed)
-    print(f"{summary['ran']} episodes run ({summary['ok']} ok, {summary['failed']} failed), "
-          f"{summary['skipped']} already stored, {summary['total']} in the grid; "
-          f"{summary['episodes_per_min']:.2f} episodes/min; store {summary['store']}")
-    for line in summary["failures"]:
-        print(f"failed: {line}")
-    return 1 if summary["failed"] else 0
-
-
-def register(verbs: argparse._SubParsersAction) -> None:
-    p = verbs.add_parser("run", help="closed-loop sweep: agents × scenarios × seeds into a resumable store")
-    p.add_argument("config", help="experiment TOML (see eval/configs/quick.toml)")
-    p.add_argument("--out", required=True, help="directory for the result store (rerun to resume)")
-    p.add_argument("--executor", choices=EXECUTORS, default="local")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (local) or concurrent tasks (ray); "
-                   "0 runs in this process")
-    p.add_argument("--ray-address", default=None, help="join this Ray cluster (default: $RAY_ADDRESS, else local)")
-    p.add_argument("--record", action="store_true", help="write a rerun .rrd per episode under OUT/recordings")
-    p.add_argument("--retry-failed", action="store_true", help="run failed episodes again")
-    p.set_defaults(func=_cmd)
+            # None, not nan, when this invocation ran nothing (a resumed, complete sweep): there is no rate.
+            "episodes_per_min": 60.0 * ran / elapsed if ran and elapsed > 0 else None}

@@ -1,20 +1,60 @@
-"""Progress bars for long work, quiet when output is not a terminal unless asked."""
+"""Progress bars for long work: a live bar on a terminal, sparse plain lines in a log.
+
+tqdm redraws its bar with carriage returns, which a file or pipe keeps as one frame each, so a log
+written by `hybridnav reproduce > log` was mostly bar frames. When stderr is not a terminal the
+same bars print one plain line when they start, at most every LOG_INTERVAL_S while they run, and
+one when they end.
+"""
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable, Iterator
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from tqdm import tqdm
 
 T = TypeVar("T")
+LOG_INTERVAL_S = 60.0
+LOG_FORMAT = "{desc}: {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {rate_fmt}{postfix}]"  # no bar graphic
+
+
+class LogLines(tqdm):
+    """tqdm that writes whole lines, for output that is not a terminal."""
+
+    def display(self, msg: str | None = None, pos: int | None = None) -> bool:
+        text = self.__str__() if msg is None else msg
+        if not text:
+            return False  # a clear request: nothing to erase in a log
+        self.fp.write(text + "\n")
+        self.fp.flush()
+        self._shown = self.n
+        return True
+
+    def clear(self, nolock: bool = False) -> None:
+        """Nothing to erase: lines already written stay (tqdm.write calls this around messages)."""
+
+    def set_postfix(self, ordered_dict: Any = None, refresh: bool = True, **kwargs: Any) -> None:
+        super().set_postfix(ordered_dict, refresh=False, **kwargs)  # shown with the next line, not as its own
+
+    def close(self) -> None:
+        if not self.disable and getattr(self, "_shown", None) != self.n:
+            self.display()  # the final count, once
+        self.leave = False  # tqdm's own final redraw would repeat the last line
+        super().close()
+
+
+def _make(**kwargs: Any) -> tqdm:
+    if sys.stderr.isatty():
+        return tqdm(dynamic_ncols=True, leave=True, **kwargs)
+    return LogLines(mininterval=LOG_INTERVAL_S, bar_format=LOG_FORMAT, leave=True, **kwargs)
 
 
 def progress(items: Iterable[T], desc: str, total: int | None = None, unit: str = "it") -> Iterator[T]:
-    """Wrap an iterable with a bar showing counts, rate and ETA on stderr."""
-    return iter(tqdm(items, desc=desc, total=total, unit=unit, dynamic_ncols=True, leave=True))
+    """Wrap an iterable with progress showing counts, rate and ETA on stderr."""
+    return iter(_make(iterable=items, desc=desc, total=total, unit=unit))
 
 
 def bar(desc: str, total: int | None, unit: str = "it", initial: int = 0) -> tqdm:
     """A manual bar for loops that advance by hand (resumed work starts at `initial`)."""
-    return tqdm(desc=desc, total=total, unit=unit, initial=initial, dynamic_ncols=True, leave=True)
+    return _make(desc=desc, total=total, unit=unit, initial=initial)

@@ -156,7 +156,7 @@ class OMPLPlanner(GlobalPlanner):
         waypoints, status = self._solve(ss, planner, objective, field, start, goal, time_budget - reserve)
         solve_time = time.perf_counter() - solve_t0
         self.last_stats.update(status=status, time=solve_time, graph_states=self._graph_states(planner, si))
-        planner.clear()  # frees BIT*'s graph, which otherwise outlives the plan (nanobind reports it at exit)
+        planner.clear()  # frees BIT*'s graph, which otherwise outlives the plan
         if waypoints is None:
             detail = "only an approximate solution, goal not reached" if status == "Approximate solution" else status
             reason = f"no route within the {time_budget:.3g} s budget ({detail})"
@@ -252,6 +252,12 @@ class BITStar(OMPLPlanner):
                  samples_per_batch: int = 100) -> None:
         super().__init__(length_weight, simplify, seed)
         self.samples_per_batch = int(samples_per_batch)
+
+    @staticmethod
+    def _graph_states(planner: Any, si: ob.SpaceInformation) -> int | None:
+        """Not counted: with ompl 2.0.1, BIT*'s getPlannerData keeps the SpaceInformation, its state space
+        and our motion validator alive forever (a leak per plan that nanobind lists at every exit)."""
+        return None
 
     def _configure(self, planner: Any) -> None:
         planner.setSamplesPerBatch(self.samples_per_batch)

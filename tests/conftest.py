@@ -14,6 +14,10 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != ROOT]
 
+from hybridnav.gl import choose_gl_backend  # noqa: E402 - after the path is fixed, before any test imports mujoco
+
+choose_gl_backend()
+
 
 @pytest.fixture(autouse=True, scope="session")
 def one_torch_thread() -> Iterator[None]:

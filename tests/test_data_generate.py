@@ -1,7 +1,6 @@
 """`hybridnav data generate` end to end on a tiny world: readable, resumable, deterministic, inspectable."""
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -11,7 +10,6 @@ from hybridnav.data.generated import GeneratedDataset
 from hybridnav.data.recon import read_recon
 from hybridnav.data.samples import SampleIndex
 
-os.environ.setdefault("MUJOCO_GL", "egl")
 ARGS = ["--worlds", "1", "--steps", "30", "--seed", "3", "--trajectories-per-world", "2",
         "--world-param", "size_m=30"]
 

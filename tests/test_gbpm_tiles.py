@@ -1,7 +1,6 @@
 """GBPM training data: coverage-mask rasterisation, tile sampling, augmentation, splits, data-dir loading."""
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -184,7 +183,6 @@ def test_load_coverage_worlds_bad_inputs(tmp_path, caplog):
 def test_render_overhead_from_world_seed_and_check_it_against_the_trajectories(tmp_path):
     """Real generator + real world (20 m, 20 frames): the overhead is rendered once, cached, and refused
     when the recorded positions run over obstacles (a wrong world seed)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from hybridnav.cli.main import main
 
     assert main(["data", "generate", "--out", str(tmp_path), "--worlds", "1", "--steps", "20", "--seed", "5",

@@ -7,6 +7,7 @@ repository's own modules), so a rule breaks in this test, not in a robot's envir
 from __future__ import annotations
 
 import ast
+import re
 from functools import cache
 from pathlib import Path
 
@@ -103,3 +104,34 @@ def test_the_rules_see_a_known_import():
     """Guards the checker itself: the stack does reach the cost map through the planners package."""
     assert "hybridnav.planners.costmap" in reachable("hybridnav.nav.stack")
     assert "hybridnav.sim.world" in reachable("hybridnav.cli.world")
+
+
+def _library_modules() -> list[str]:
+    return [m for folder in ("hybridnav", "eval", "planners", "baselines") for m in _modules(folder)]
+
+
+def test_no_import_cycles():
+    """Not even through lazy imports: a cycle means two modules that cannot be understood apart."""
+    mods = set(_library_modules())
+    graph = {m: {d for d in direct_imports(m) if d in mods and d != m} for m in mods}
+    for start in sorted(mods):
+        stack, seen = [(start, [start])], set()
+        while stack:
+            node, trail = stack.pop()
+            for nxt in graph[node]:
+                assert nxt != start, f"import cycle: {' → '.join([*trail, nxt])}"
+                if nxt not in seen:
+                    seen.add(nxt)
+                    stack.append((nxt, [*trail, nxt]))
+
+
+def test_argparse_lives_in_the_cli_package_only():
+    users = [m for m in _library_modules() if "argparse" in direct_imports(m) and not m.startswith("hybridnav.cli.")]
+    assert users == []
+
+
+def test_one_place_sets_the_gl_backend():
+    sets = re.compile(r'environ(\.setdefault\(|\[)\s*"MUJOCO_GL"')
+    setters = [str(p.relative_to(ROOT)) for folder in ("hybridnav", "eval", "planners", "baselines", "tests", "benchmarks")
+               for p in (ROOT / folder).rglob("*.py") if sets.search(p.read_text(encoding="utf-8"))]
+    assert setters == ["hybridnav/gl.py"]

@@ -3,21 +3,18 @@
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-from hybridnav import registry  # noqa: E402
-from hybridnav.cli.main import main  # noqa: E402
-from hybridnav.schema import check_params  # noqa: E402
-from hybridnav.errors import HybridnavError  # noqa: E402
-from hybridnav.geometry import robot_to_world  # noqa: E402
-from hybridnav.sim.terrain import Ground  # noqa: E402
-from hybridnav.sim.world import MujocoOutdoorWorld  # noqa: E402
-from hybridnav.types import Command  # noqa: E402
+from hybridnav import registry
+from hybridnav.cli.main import main
+from hybridnav.errors import HybridnavError
+from hybridnav.geometry import robot_to_world
+from hybridnav.schema import check_params
+from hybridnav.sim.terrain import Ground
+from hybridnav.sim.world import MujocoOutdoorWorld
+from hybridnav.types import Command
 
 SIZE = 40.0
 

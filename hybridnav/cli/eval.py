@@ -1,22 +1,79 @@
-"""`hybridnav eval {offline,run,report}`: each verb is registered by its module in eval/."""
+"""`hybridnav eval {offline,run,report}`: Table I, closed-loop sweeps and their report.
+
+The verbs only parse arguments and print; the work is the harness's Python API in hybridnav.eval
+(run_offline, run_sweep, write_report), which `hybridnav reproduce` calls the same way.
+"""
 
 from __future__ import annotations
 
 import argparse
-import importlib
+from pathlib import Path
 
-# module in eval/ → it defines register(subparsers) for its verb
-EVAL_VERBS = ["hybridnav.eval.offline", "hybridnav.eval.sweep", "hybridnav.eval.report"]
+from hybridnav.eval.executors import EXECUTORS
+
+
+def run_offline(args: argparse.Namespace) -> int:
+    from hybridnav.eval.offline import parse_models, run_offline as score
+
+    score(args.data, parse_models(args.models), args.out, args.dataset, args.device, args.seed)
+    out = Path(args.out)
+    print((out / "table1.md").read_text(encoding="utf-8"))
+    print(f"wrote {out / 'table1.md'}, {out / 'table1.csv'} and {out / 'table1.json'}")
+    return 0
+
+
+def sweep_line(summary: dict) -> str:
+    """One line on what a sweep invocation did; the rate only when this invocation ran episodes."""
+    rate = f"; {summary['episodes_per_min']:.2f} episodes/min" if summary["episodes_per_min"] else ""
+    return (f"{summary['ran']} episodes run ({summary['ok']} ok, {summary['failed']} failed), "
+            f"{summary['skipped']} already stored, {summary['total']} in the grid{rate}")
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    from hybridnav.eval.sweep import run_sweep as sweep
+
+    summary = sweep(args.config, args.out, args.executor, args.workers, args.record, args.ray_address,
+                    args.retry_failed)
+    print(f"{sweep_line(summary)}; store {summary['store']}")
+    for line in summary["failures"]:
+        print(f"failed: {line}")
+    return 1 if summary["failed"] else 0
+
+
+def run_report(args: argparse.Namespace) -> int:
+    from hybridnav.eval.report import write_report
+
+    print(f"report written to {write_report(args.dir, args.out)}")
+    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="offline metrics (Table I), closed-loop sweeps, reports")
     verbs = p.add_subparsers(dest="eval_command", required=True)
-    for name in EVAL_VERBS:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue  # verb not built yet in this tree
-            raise
-        module.register(verbs)
+
+    o = verbs.add_parser("offline", help="Table I: far/close and distance accuracy of local models on the test split")
+    o.add_argument("--data", required=True, help="dataset directory (generated, RECON .hdf5 or visualnav)")
+    o.add_argument("--models", required=True, nargs="+", metavar="NAME=CKPT_DIR",
+                   help="checkpoints to score, e.g. gnm=runs/gnm viking=runs/viking lbpm=runs/lbpm")
+    o.add_argument("--out", required=True, help="directory for table1.md, table1.csv and table1.json")
+    o.add_argument("--dataset", choices=["recon-hdf5", "generated", "visualnav"], default=None,
+                   help="dataset format (default: detected)")
+    o.add_argument("--device", default="auto", help="auto (CUDA when available), cpu or cuda")
+    o.add_argument("--seed", type=int, default=0, help="split and sample seed; must match training (default 0)")
+    o.set_defaults(func=run_offline)
+
+    r = verbs.add_parser("run", help="closed-loop sweep: agents × scenarios × seeds into a resumable store")
+    r.add_argument("config", help="experiment TOML (keys: docs/experiments.md; example: eval/configs/quick.toml)")
+    r.add_argument("--out", required=True, help="directory for the result store (rerun to resume)")
+    r.add_argument("--executor", choices=EXECUTORS, default="local")
+    r.add_argument("--workers", type=int, default=1, help="worker processes (local) or concurrent tasks (ray); "
+                   "0 runs in this process")
+    r.add_argument("--ray-address", default=None, help="join this Ray cluster (default: $RAY_ADDRESS, else local)")
+    r.add_argument("--record", action="store_true", help="write a rerun .rrd per episode under OUT/recordings")
+    r.add_argument("--retry-failed", action="store_true", help="run failed episodes again")
+    r.set_defaults(func=run_sweep)
+
+    rep = verbs.add_parser("report", help="Tables II/III, ablations and plots from a sweep's result store")
+    rep.add_argument("dir", help="the --out directory of `hybridnav eval run`")
+    rep.add_argument("--out", required=True, help="directory for report.md, CSV tables and PNG plots")
+    rep.set_defaults(func=run_report)

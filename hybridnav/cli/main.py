@@ -1,34 +1,33 @@
-"""Entry point: dispatch to sub-command modules and turn user errors into one line."""
+"""Entry point: the sub-command modules' parsers under one root, and user errors as one line.
+
+All argparse code lives in this package; each module registers its verb with register(subparsers)
+and sets a `func(args) -> int | None` default. The root parser rides along in args.parser, so a
+command that runs other commands (`reproduce`) needs no import back into this module.
+"""
 
 from __future__ import annotations
 
 import argparse
-import importlib
-import os
 import sys
 
+from hybridnav.cli import bench, data, eval, gbpm, plugins, reproduce, train, world
 from hybridnav.errors import HybridnavError
+from hybridnav.gl import choose_gl_backend
 
-# Each module defines register(subparsers) and sets a `func(args) -> int | None` default.
-COMMAND_MODULES = ["plugins", "world", "data", "train", "gbpm", "bench", "eval", "reproduce"]
+COMMANDS = (plugins, world, data, train, gbpm, bench, eval, reproduce)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hybridnav", description="Dual-BEV Nav comparison framework")
     sub = parser.add_subparsers(dest="command", required=True)
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(f"hybridnav.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"hybridnav.cli.{name}":
-                continue  # sub-command not built yet in this tree
-            raise
+    for module in COMMANDS:
         module.register(sub)
+    parser.set_defaults(parser=parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    choose_gl_backend()
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -44,12 +44,10 @@ PLANS = {
 }
 
 
-def _run(argv: list[str]) -> None:
+def _run(parser: argparse.ArgumentParser, argv: list[str]) -> None:
     """Run one sub-command in this process; its HybridnavError propagates as reproduce's error."""
-    from hybridnav.cli.main import build_parser
-
     print(f"\n$ hybridnav {' '.join(argv)}", flush=True)
-    args = build_parser().parse_args(argv)
+    args = parser.parse_args(argv)
     args.func(args)
 
 
@@ -67,6 +65,7 @@ def experiment_with_checkpoints(name: str, out: Path) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hybridnav.cli.eval import sweep_line
     from hybridnav.eval.experiment import parse_experiment
     from hybridnav.eval.report import write_report
     from hybridnav.eval.sweep import run_sweep
@@ -76,20 +75,19 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     data = out / "data"
-    _run(["data", "generate", "--out", str(data), "--worlds", str(plan.worlds), "--steps", str(plan.steps),
+    _run(args.parser, ["data", "generate", "--out", str(data), "--worlds", str(plan.worlds), "--steps", str(plan.steps),
           "--seed", str(args.seed), "--trajectories-per-world", str(plan.trajectories_per_world),
           "--world-param", f"size_m={plan.world_size_m}"])
     for model in (*LOCAL_MODELS, "gbpm"):
-        _run(["train", model, "--data", str(data), "--out", str(out / model), "--seed", str(args.seed),
+        _run(args.parser, ["train", model, "--data", str(data), "--out", str(out / model), "--seed", str(args.seed),
               "--device", args.device, "--profile", plan.train_profile])
-    _run(["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
+    _run(args.parser, ["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
           "--device", args.device, "--models", *[f"{m}={out / m}" for m in LOCAL_MODELS]])
     label = out / plan.experiment
     experiment = parse_experiment(experiment_with_checkpoints(plan.experiment, out), label)
     print(f"\n$ hybridnav eval run {label} --out {out / 'closed-loop'} --workers {args.workers}", flush=True)
     summary = run_sweep(experiment, out / "closed-loop", args.executor, args.workers, args.record)
-    print(f"{summary['ran']} episodes run ({summary['ok']} ok, {summary['failed']} failed), "
-          f"{summary['skipped']} already stored; {summary['episodes_per_min']:.2f} episodes/min")
+    print(sweep_line(summary))
     report = write_report(out / "closed-loop", out / "report")
     (out / "reproduce.json").write_text(json.dumps(
         {"plan": "quick" if args.quick else "paper", "seed": args.seed, "plan_sizes": plan.__dict__,

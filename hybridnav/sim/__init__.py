@@ -1,9 +1,6 @@
 """Simulated outdoor world (MuJoCo).
 
-MuJoCo picks its GL backend when it is first imported, so headless EGL is chosen here, before
-any sim module imports mujoco; set MUJOCO_GL yourself (e.g. osmesa) to override.
+MuJoCo picks its GL backend when it is first imported; entry points choose headless EGL through
+hybridnav.gl. Importing the simulator from your own script on a machine without a display, set
+MUJOCO_GL (e.g. egl or osmesa) first.
 """
-
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")

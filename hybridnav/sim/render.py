@@ -27,7 +27,8 @@ class OffscreenRenderer:
         if backend in ("glfw", "enable", "enabled", "on", "true", "1") and not os.environ.get("DISPLAY"):
             raise HybridnavError(
                 f"MUJOCO_GL: mujoco was imported with the '{backend}' backend and there is no display; "
-                "export MUJOCO_GL=egl before starting Python (or import hybridnav.sim before mujoco)")
+                "export MUJOCO_GL=egl before starting Python, or call hybridnav.gl.choose_gl_backend() before importing "
+                "the simulator")
         try:
             self._gl = mujoco.GLContext(self.size, self.size)
             self._gl.make_current()
