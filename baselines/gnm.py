@@ -1,6 +1,6 @@
 """GNM (Shah et al., "GNM: A General Navigation Model to Drive Any Robot", 2023), as published.
 
-Architecture (drive-any-robot / visualnav-transformer `gnm.py`, REFERENCE.md):
+Architecture (drive-any-robot / visualnav-transformer `models/gnm/gnm.py`; docs/facts.md):
 - observation branch: context (P = 5) + current frames stacked on channels (18 ch) → MobileNetV2
   → 1280 → Linear 1024 + ReLU;
 - goal branch: the same 6 frames + the goal (21 ch) → MobileNetV2 → 1280 → 1024 → 1024 (ReLU each);

@@ -1,7 +1,7 @@
 """Training step of the baselines at the paper's size: fp32 against bf16 autocast + channels_last.
 
 One process, same batch, same model; prints the median step time of each setting and the ratio
-against the fp32 reference (REFERENCE.md measured 9.3 s → 4.6 s for an EfficientNet batch here).
+against the fp32 reference (9.3 s → 4.6 s for an EfficientNet batch here; docs/facts.md).
 
     .venv/bin/python benchmarks/bench_train_step.py --models gnm viking --steps 3 --batch-size 32
 """

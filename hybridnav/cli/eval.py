@@ -1,7 +1,8 @@
-"""`hybridnav eval {offline,run,report}`: Table I, closed-loop sweeps and their report.
+"""`hybridnav eval {offline,run,report,keys}`: Table I, closed-loop sweeps, their report, the file reference.
 
 The verbs only parse arguments and print; the work is the harness's Python API in hybridnav.eval
-(run_offline, run_sweep, write_report), which `hybridnav reproduce` calls the same way.
+(run_offline, run_sweep, write_report, experiment_reference), which `hybridnav reproduce` calls the
+same way.
 """
 
 from __future__ import annotations
@@ -47,6 +48,13 @@ def run_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_keys(args: argparse.Namespace) -> int:
+    from hybridnav.eval.schema_doc import experiment_reference
+
+    print(experiment_reference(), end="")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="offline metrics (Table I), closed-loop sweeps, reports")
     verbs = p.add_subparsers(dest="eval_command", required=True)
@@ -77,3 +85,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("dir", help="the --out directory of `hybridnav eval run`")
     rep.add_argument("--out", required=True, help="directory for report.md, CSV tables and PNG plots")
     rep.set_defaults(func=run_report)
+
+    k = verbs.add_parser("keys", help="every key of an experiment file, as Markdown (docs/experiments.md)")
+    k.set_defaults(func=run_keys)

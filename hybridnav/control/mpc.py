@@ -23,7 +23,7 @@ one process; 2 CPU cores shared with other jobs, load average ≈ 8, so p95s sho
     rti-daqp                       0.70       7.49      0.066           0.0377              0   ← default
     rti-daqp-jit                   0.46       4.90      0.043           0.0377              0
 
-(The Opti figure is above REFERENCE.md's 4.4 ms because this course includes hard starts and the
+(The Opti figure is above docs/facts.md's 4.4 ms because this course includes hard starts and the
 machine was loaded; the ratios are the comparable part.) "rti-daqp-jit" compiles the QP builder
 with gcc (≈ 6 s per tracker construction), so it is an option, not the default. "sqp-qrqp" is
 1.5 ms on an easy problem but takes seconds and fails on backwards and zigzag starts.

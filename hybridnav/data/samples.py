@@ -168,7 +168,7 @@ class SampleIndex:
         return int(self.time.shape[0])
 
     def batch(self, indices: Sequence[int] | np.ndarray) -> dict[str, torch.Tensor]:
-        """Samples as the shared-frame layout of hybridnav.interfaces.LocalModel.
+        """Samples as the shared-frame layout of hybridnav.interfaces.LearnedLocalModel.
 
         Each distinct (trajectory, frame) appears once in "frames"; neighbouring samples share
         most context frames, so a per-frame encoder does ~B + P work instead of B·(P + 2).

@@ -146,7 +146,7 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
     ("local_model", "gnm"), or kind "network" for trainable networks listed in checkpoint.NETWORKS
     (e.g. "gbpm"). evaluate(model, data, device) adds model-specific test metrics to the history.
     With resume, an existing checkpoint in out_dir is continued from its last complete epoch; the
-    settings must match. bf16 autocast + channels_last roughly halve CPU step time (REFERENCE.md)
+    settings must match. bf16 autocast + channels_last roughly halve CPU step time (docs/facts.md)
     but change the numbers, so they are part of the saved settings. Returns the per-epoch history.
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
