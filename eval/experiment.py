@@ -68,7 +68,8 @@ class AgentSpec:
     name: str
     """Unique label of the agent in the store and the reports."""
     local_model: ComponentSpec
-    """Local planner: a registry name or a table of its parameters; `checkpoint = "DIR"` there loads trained weights instead."""
+    """Local planner: a registry name or a table of its parameters; `checkpoint = "DIR"` there loads trained
+    weights instead."""
     selector: ComponentSpec
     """Picks one of the local planner's candidates."""
     tracker: ComponentSpec
@@ -105,9 +106,10 @@ class ScenarioSpec:
     name: str
     """Unique label of the scenario in the store and the reports."""
     kind: str = "exploration"
-    """"exploration" (one GNSS goal) or "route" (GNSS waypoints with sharp turns)."""
+    """Either `exploration` (one GNSS goal) or `route` (GNSS waypoints with sharp turns)."""
     difficulty: str | None = None
-    """Table II band of the start–goal distance: "easy" 4–10 m, "medium" 10–20 m, "hard" 20–30 m; sets min/max_distance_m unless given."""
+    """Table II band of the start–goal distance: `easy` 4–10 m, `medium` 10–20 m, `hard` 20–30 m; sets
+    min/max_distance_m unless they are given."""
     min_distance_m: float = 4.0
     """Exploration: shortest straight-line start–goal distance."""
     max_distance_m: float = 10.0
@@ -127,7 +129,8 @@ class ScenarioSpec:
     success_radius_m: float = 2.0
     """The final goal counts as reached this close (true position)."""
     waypoint_radius_m: float = 2.0
-    """Intermediate waypoints count as reached this close (robot's estimate for the stack, true position for the metric)."""
+    """Intermediate waypoints count as reached this close (by the robot's estimate for the stack, by the true
+    position for the metric)."""
     stop_on_collision: bool = False
     """End the episode at its first collision."""
     world: dict[str, Any] = field(default_factory=dict)
@@ -240,9 +243,11 @@ class ExperimentSettings:
     worlds: int = 1
     """Distinct terrains; seed s runs in terrain world_seed + s % worlds."""
     plugins: list[str] = field(default_factory=list)
-    """Modules that register extra components, imported in every worker: dotted names, or .py files relative to this file."""
+    """Modules that register extra components, imported in every worker: dotted names, or .py files relative
+    to this file."""
     reference_planner: str | dict[str, Any] = "grid-astar"
-    """Exact global planner that checks goals are reachable and gives SPL's shortest path; "" checks straight lines only."""
+    """Exact global planner that checks goals are reachable and gives SPL's shortest path; an empty string
+    checks straight lines only."""
     episode_timeout_s: float = 1800.0
     """Wall-clock seconds before a hung episode is stored as failed (0: never)."""
 

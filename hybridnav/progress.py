@@ -2,12 +2,14 @@
 
 tqdm redraws its bar with carriage returns, which a file or pipe keeps as one frame each, so a log
 written by `hybridnav reproduce > log` was mostly bar frames. When stderr is not a terminal the
-same bars print one plain line when they start, at most every LOG_INTERVAL_S while they run, and
-one when they end.
+same bars print one plain line when they start, one when they end, and in between one per quarter
+of the work at most every LOG_INTERVAL_S: at most five lines a bar however slow the machine, two for
+quick work.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Iterable, Iterator
 from typing import Any, TypeVar
@@ -15,7 +17,7 @@ from typing import Any, TypeVar
 from tqdm import tqdm
 
 T = TypeVar("T")
-LOG_INTERVAL_S = 60.0
+LOG_INTERVAL_S = 30.0
 LOG_FORMAT = "{desc}: {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {rate_fmt}{postfix}]"  # no bar graphic
 
 
@@ -47,7 +49,12 @@ class LogLines(tqdm):
 def _make(**kwargs: Any) -> tqdm:
     if sys.stderr.isatty():
         return tqdm(dynamic_ncols=True, leave=True, **kwargs)
-    return LogLines(mininterval=LOG_INTERVAL_S, bar_format=LOG_FORMAT, leave=True, **kwargs)
+    total = kwargs.get("total")
+    if total is None and hasattr(kwargs.get("iterable"), "__len__"):
+        total = len(kwargs["iterable"])
+    # maxinterval=inf: tqdm's monitor thread would otherwise redraw stalled bars and reset miniters.
+    return LogLines(mininterval=LOG_INTERVAL_S, miniters=max(1, math.ceil((total or 0) / 4)), maxinterval=math.inf,
+                    bar_format=LOG_FORMAT, leave=True, **kwargs)
 
 
 def progress(items: Iterable[T], desc: str, total: int | None = None, unit: str = "it") -> Iterator[T]:

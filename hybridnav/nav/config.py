@@ -16,11 +16,13 @@ class StackConfig:
     decision_hz: float = 4.0
     """Local-planner decisions per second."""
     control_hz: float = 10.0
-    """Tracker commands per second; its period is handed to the tracker (the MPC's step). At most one per world step."""
+    """Tracker commands per second; the stack hands the tracker this period (the MPC's step). At most one per
+    world step."""
     num_candidates: int = 8
     """Candidates K the local planner proposes per decision."""
     context_spacing_s: float = 0.25
-    """Seconds between context frames: the training data's spacing (RECON's 4 Hz), whatever the decision rate."""
+    """Seconds between context frames: the training data's spacing (RECON's 4 Hz), whatever the decision
+    rate."""
     replan_distance_m: float = 3.0
     """Replan the global route when the robot strays farther than this from it."""
     planning_time_s: float = 0.5

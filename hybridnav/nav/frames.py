@@ -58,7 +58,8 @@ class FrameHistory:
         return image_tensor(rgb, self.size), self.frame_id(t)
 
     def context(self, t: float) -> tuple[torch.Tensor, list[Hashable]]:
-        """P frames nearest t − P·spacing … t − spacing, oldest first; the first frame pads an episode's start."""
+        """P frames nearest t − P·spacing … t − spacing, oldest first, with their ids; the first frame pads
+        an episode's start."""
         if self.context_size == 0:
             width, height = self.size
             return torch.zeros((0, 3, height, width)), []

@@ -24,7 +24,9 @@ import torch
 
 from hybridnav.errors import HybridnavError
 from hybridnav.geometry import point_to_polyline, robot_to_world, world_to_robot
-from hybridnav.interfaces import GlobalModel, GlobalPlanner, LocalPlanner, LocalScene, SelectionContext, Selector, Tracker
+from hybridnav.interfaces import (
+    GlobalModel, GlobalPlanner, LocalPlanner, LocalScene, SelectionContext, Selector, Tracker,
+)
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.frames import EPS, FrameHistory, image_tensor
 from hybridnav.nav.goals import GoalTracker
@@ -99,6 +101,8 @@ class NavigationStack:
         size = local_planner.image_size
         self.frames = (FrameHistory(int(local_planner.context_size), self.config.context_spacing_s, size)
                        if size is not None else None)
+        self.truth_readers = [c for c in (local_planner, selector, tracker, global_model, global_planner)
+                              if isinstance(c, PrivilegedObserver)]
         self.episode = -1
 
     @property
@@ -108,15 +112,22 @@ class NavigationStack:
 
     @property
     def needs_privileged(self) -> bool:
-        """Whether reset() needs PrivilegedInputs: only for components that read simulator truth."""
-        return isinstance(self.global_model, PrivilegedObserver)
+        """Whether reset() needs PrivilegedInputs: only when a component reads simulator truth (an oracle)."""
+        return bool(self.truth_readers)
 
     # ------------------------------------------------------------------ episode lifecycle
     def reset(self, first: Observation, robot: Robot, mission: Mission, overhead: RasterMap | None = None,
               privileged: PrivilegedInputs | None = None) -> None:
         """Start an episode at observation `first`, towards the mission's GNSS goals."""
+        if self.truth_readers:
+            if privileged is None:
+                names = ", ".join(type(c).__name__ for c in self.truth_readers)
+                raise HybridnavError(f"{names} read(s) simulator truth; pass privileged=PrivilegedInputs(...) to "
+                                     "reset() (simulation only), or use components that work from what a robot has")
+            for component in self.truth_readers:
+                component.observe_privileged(privileged)
         self.episode += 1
-        self.robot, self.mission = robot, mission
+        self.robot = robot
         self.goals = GoalTracker(robot.georef, mission.goals_latlon, mission.waypoint_radius_m)
         self.goal_images = None
         if mission.goal_images is not None and self.frames is not None:
@@ -140,20 +151,15 @@ class NavigationStack:
         self.prob_map: RasterMap | None = None
         self.cost_map: RasterMap | None = None
         if self.global_model is not None:
-            self._global_map(overhead, privileged)
+            self._global_map(overhead)
 
-    def _global_map(self, overhead: RasterMap | None, privileged: PrivilegedInputs | None) -> None:
+    def _global_map(self, overhead: RasterMap | None) -> None:
         """The global model's probability map (the overhead map is static: once per episode) and its cost map."""
         assert self.global_model is not None
-        name = type(self.global_model).__name__
         if overhead is None:
-            raise HybridnavError(f"global model {name} needs an overhead map; pass overhead= to reset()")
+            raise HybridnavError(f"global model {type(self.global_model).__name__} needs an overhead map; pass "
+                                 "overhead= to reset()")
         start = time.perf_counter()
-        if isinstance(self.global_model, PrivilegedObserver):
-            if privileged is None:
-                raise HybridnavError(f"global model {name} reads simulator truth; pass privileged=PrivilegedInputs(...) "
-                                     "to reset() (simulation only), or use a global model that works from the overhead map")
-            self.global_model.observe_privileged(privileged)
         self.prob_map = self.global_model.predict(overhead)
         if self.global_planner is not None:
             self.cost_map = cost_from_probability(self.prob_map, self.config)
@@ -214,7 +220,8 @@ class NavigationStack:
             context, context_ids = self.frames.context(t)
             inputs.update(context=context, current=current, frame_ids=[*context_ids, current_id])
             if self.goal_images is not None:
-                inputs.update(goal=self.goal_images[self.goals.target], goal_id=(self.episode, "goal", self.goals.target))
+                target = self.goals.target
+                inputs.update(goal=self.goal_images[target], goal_id=(self.episode, "goal", target))
         return inputs
 
     def _decide(self, obs: Observation) -> None:
