@@ -7,18 +7,21 @@ on the same global map, the learned part has not earned its place.
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Sequence
 from typing import Any
 
 import numpy as np
 
 from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import LocalPlanner, LocalScene
 from hybridnav.types import Candidates
 
 RECORD_DT = 0.25  # s per temporal-distance step (the 4 Hz the learned models are trained at)
 
 
-class ArcFan:
-    context_size = 0  # looks at no frames
+class ArcFan(LocalPlanner):
+    context_size = 0  # looks at no past frames
+    image_size = None  # nor at the current one: the stack skips image work for it
 
     def __init__(self, horizon: int = 5, spacing_m: float = 0.5, max_curvature: float = 0.8,
                  speed: float = 1.0) -> None:
@@ -27,7 +30,9 @@ class ArcFan:
                                  f"speed > 0; got {horizon}, {spacing_m}, {max_curvature}, {speed}")
         self.horizon, self.spacing_m, self.max_curvature, self.speed = horizon, spacing_m, max_curvature, speed
 
-    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, **_: Any) -> Candidates:
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None,
+                scene: LocalScene | None = None) -> Candidates:
         if num_candidates < 1:
             raise HybridnavError(f"arc-fan.propose: num_candidates must be >= 1, got {num_candidates}")
         kappa = np.linspace(-self.max_curvature, self.max_curvature, num_candidates)[:, None]

@@ -56,12 +56,10 @@ PLANS = {
 }
 
 
-def _run(argv: list[str]) -> None:
+def _run(parser: argparse.ArgumentParser, argv: list[str]) -> None:
     """Run one sub-command in this process; its HybridnavError propagates as reproduce's error."""
-    from hybridnav.cli.main import build_parser
-
     print(f"\n$ hybridnav {' '.join(argv)}", flush=True)
-    args = build_parser().parse_args(argv)
+    args = parser.parse_args(argv)
     args.func(args)
 
 
@@ -109,6 +107,7 @@ class StageLog:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hybridnav.cli.eval import sweep_line
     from hybridnav.eval.experiment import parse_experiment
     from hybridnav.eval.report import write_report
     from hybridnav.eval.sweep import run_sweep
@@ -123,26 +122,25 @@ def run(args: argparse.Namespace) -> int:
     label = out / plan.experiment
     experiment = parse_experiment(experiment_with_checkpoints(plan.experiment, out), label)  # fail before work
     data = out / "data"
-    log.run("data", lambda: _run(
-        ["data", "generate", "--out", str(data), "--worlds", str(plan.worlds), "--steps", str(plan.steps),
-         "--seed", str(args.seed), "--trajectories-per-world", str(plan.trajectories_per_world),
-         "--world-param", f"size_m={plan.world_size_m}",
-         *[a for key, value in plan.explore_params for a in ("--explore-param", f"{key}={value}")]]))
+    generate = ["data", "generate", "--out", str(data), "--worlds", str(plan.worlds), "--steps", str(plan.steps),
+                "--seed", str(args.seed), "--trajectories-per-world", str(plan.trajectories_per_world),
+                "--world-param", f"size_m={plan.world_size_m}",
+                *[a for key, value in plan.explore_params for a in ("--explore-param", f"{key}={value}")]]
+    log.run("data", lambda: _run(args.parser, generate))
     for model in (*LOCAL_MODELS, "gbpm"):
-        log.run(f"train {model}", lambda model=model: _run(
-            ["train", model, "--data", str(data), "--out", str(out / model), "--seed", str(args.seed),
-             "--device", args.device, "--profile", plan.train_profile]))
+        train = ["train", model, "--data", str(data), "--out", str(out / model), "--seed", str(args.seed),
+                 "--device", args.device, "--profile", plan.train_profile]
+        log.run(f"train {model}", lambda train=train: _run(args.parser, train))
     if log.done("table1"):
         print(f"\nTable I: kept from an earlier run ({out / 'table1' / 'table1.md'})", flush=True)
     else:
-        log.run("table1", lambda: _run(
-            ["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
-             "--device", args.device, "--models", *[f"{m}={out / m}" for m in LOCAL_MODELS]]))
+        offline = ["eval", "offline", "--data", str(data), "--out", str(out / "table1"), "--seed", str(args.seed),
+                   "--device", args.device, "--models", *[f"{m}={out / m}" for m in LOCAL_MODELS]]
+        log.run("table1", lambda: _run(args.parser, offline))
     print(f"\n$ hybridnav eval run {label} --out {out / 'closed-loop'} --workers {args.workers}", flush=True)
     summary = log.run("closed loop", lambda: run_sweep(experiment, out / "closed-loop", args.executor,
                                                        args.workers, args.record))
-    print(f"{summary['ran']} episodes run ({summary['ok']} ok, {summary['failed']} failed), "
-          f"{summary['skipped']} already stored")
+    print(sweep_line(summary))
     report = log.run("report", lambda: write_report(out / "closed-loop", out / "report"))
     log.save(table1=str(out / "table1" / "table1.md"), report=str(report),
              closed_loop={k: v for k, v in summary.items() if k != "failures"})

@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 from collections import OrderedDict
 from collections.abc import Hashable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,13 +35,13 @@ from torch import nn
 from hybridnav.bev.grid import BEVGrid, DepthBins, feature_camera
 from hybridnav.bev.lift import NORMS, LiftHead, conv_bn_act, depth_loss
 from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
+from hybridnav.camera import FrontCameraSpec
 from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import LocalModel
+from hybridnav.interfaces import LearnedLocalModel, LocalScene
 from hybridnav.models.efficientnet import EfficientNetTrunk
 from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
-from hybridnav.sim.camera import FrontCameraSpec
 from hybridnav.types import CameraModel, Candidates
 
 LIFT_STRIDE = 8
@@ -57,7 +58,7 @@ def bev_fusion(in_channels: int, channels: int, embed_dim: int, norm: str) -> nn
         nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(16 * channels, embed_dim), nn.SiLU())
 
 
-class LBPM(nn.Module, LocalModel):
+class LBPM(nn.Module, LearnedLocalModel):
     """Local BEV planning model (Dual-BEV Nav, section III-A)."""
 
     def __init__(self, context_size: int = 5, horizon: int = 5, latent_dim: int = 32, bev_channels: int = 64,
@@ -65,8 +66,8 @@ class LBPM(nn.Module, LocalModel):
                  camera: dict[str, Any] | None = None, lambda_action: float = 1.0, beta_kl: float = 1e-3,
                  depth_supervision: bool = False, lambda_depth: float = 1.0, max_distance: float = 20.0,
                  gnss_scale: float = 10.0, embed_dim: int = 256, lift_channels: int = 128,
-                 fuse_channels: int = 128, drop_path_rate: float = 0.0, trunk_weights: str | None = None,
-                 cache_size: int = 16, goal_encoder: str = "bev", bev_norm: str = "group",
+                 fuse_channels: int = 128, drop_path_rate: float = 0.0, trunk_weights: str | Path | None = None,
+                 cache_size: int = 16, goal_encoder: str = "stacked", bev_norm: str = "group",
                  free_bits: float = 0.0) -> None:
         super().__init__()
         if context_size < 0 or horizon < 1 or latent_dim < 1 or max_distance <= 0 or gnss_scale <= 0 or cache_size < 0:
@@ -272,7 +273,8 @@ class LBPM(nn.Module, LocalModel):
     @torch.no_grad()
     def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
                 seed: int | None = None, generator: torch.Generator | None = None,
-                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None) -> Candidates:
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None,
+                scene: LocalScene | None = None) -> Candidates:
         """K candidates: posterior samples toward `goal`, or prior samples (exploration) when goal is None.
 
         frame_ids (one per context frame + current, e.g. timestamps) and goal_id key the feature cache;

@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import require_learned
 from hybridnav.progress import bar
 from hybridnav.train.checkpoint import (
     has_checkpoint, load_training_state, load_weights, read_config, save_checkpoint,
@@ -150,13 +151,15 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
     ("local_model", "gnm"), or kind "network" for trainable networks listed in checkpoint.NETWORKS
     (e.g. "gbpm"). evaluate(model, data, device) adds model-specific test metrics to the history.
     With resume, an existing checkpoint in out_dir is continued from its last complete epoch; the
-    settings must match. bf16 autocast + channels_last roughly halve CPU step time (REFERENCE.md)
+    settings must match. bf16 autocast + channels_last roughly halve CPU step time (docs/facts.md)
     but change the numbers, so they are part of the saved settings. Returns the per-epoch history.
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise HybridnavError(f"fit: epochs ({epochs}), batch size ({batch_size}) and lr ({lr}) must be positive")
     if lr_schedule not in LR_SCHEDULES:
         raise HybridnavError(f"fit: unknown lr schedule '{lr_schedule}'; schedules: {', '.join(LR_SCHEDULES)}")
+    if kind == "local_model":
+        require_learned(model, model_name, "`hybridnav train`")
     dev = resolve_device(device)
     if dev.type == "cuda":
         torch.backends.cudnn.deterministic = True
