@@ -106,6 +106,9 @@ def run_episode(world: World, agent: Agent, plan: EpisodePlan, scenario: Scenari
         "canopy_fraction": plan.canopy_fraction, "decisions": int(stack.decision_count),
         "replans": int(stack.replans), "global_map_ms": timings.global_map_ms,
         "selection_ms_median": float(np.median(timings.selection_ms)) if timings.selection_ms else float("nan"),
+        # What the selector had to choose between: mean pairwise end-point distance of the K candidates.
+        "candidate_spread_m": float(np.nanmean(timings.candidate_spread_m)) if timings.candidate_spread_m
+        else float("nan"),
         "random_init": bool(agent.random_init),
     })
     return metrics, traj

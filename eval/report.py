@@ -176,7 +176,7 @@ class Report:
     def per_scenario(self) -> Table:
         t = Table("All scenarios", ["agent", "scenario", "episodes", "failed runs", "success", "SPL", "collisions",
                                     "displacement (m)", "path length (m)", "episode time (s)", "inference ms (median)",
-                                    "planning ms (median)"])
+                                    "planning ms (median)", "candidate spread (m)"])
         for agent in self.agents:
             for scenario in self.scenarios:
                 allr = [r for r in self.rows if r.agent == agent and r.scenario == scenario]
@@ -188,7 +188,8 @@ class Report:
                       fmt_rate(sum(bool(x) for x in m("success")), len(mine)), fmt_mean(_num(m("spl")), 2),
                       fmt_mean(_num(m("collisions")), 2), fmt_mean(_num(m("displacement_m"))),
                       fmt_mean(_num(m("path_length_m"))), fmt_mean(_num(m("episode_time_s"))),
-                      fmt_mean(_num(m("inference_ms_median")), 2), fmt_mean(_num(m("planning_ms_median")), 2))
+                      fmt_mean(_num(m("inference_ms_median")), 2), fmt_mean(_num(m("planning_ms_median")), 2),
+                      fmt_mean(_num(m("candidate_spread_m")), 2))
         return t
 
     def routes(self) -> Table | None:

@@ -73,6 +73,7 @@ class Timings:
     selection_ms: list[float] = field(default_factory=list)
     planning_ms: list[float] = field(default_factory=list)  # global planner, per (re)plan
     global_map_ms: float = 0.0
+    candidate_spread_m: list[float] = field(default_factory=list)  # Candidates.spread() per decision
 
 
 def check_components(global_model: object | None, global_planner: object | None) -> None:
@@ -239,6 +240,7 @@ class NavigationStack:
         chosen = int(self.selector.select(candidates, SelectionContext(pose, goal, self.prob_map, self.route)))
         end = time.perf_counter()
         self.timings.inference_ms.append((mid - start) * 1e3)
+        self.timings.candidate_spread_m.append(candidates.spread())
         self.timings.selection_ms.append((end - mid) * 1e3)
         if not 0 <= chosen < len(candidates):
             raise HybridnavError(f"selector {type(self.selector).__name__} returned index {chosen} for "
