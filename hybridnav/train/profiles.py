@@ -85,7 +85,9 @@ PROFILES["cpu"] = Profile(
                  "free_bits": 0.1},
         "gbpm": {"base_width": 16, "depth": 4},
     },
-    model_epochs={"gnm": 5, "viking": 4, "lbpm": 5, "gbpm": 15},
+    # GNM's and ViKiNG's published loss weights (0.005·MSE of the distance in steps) leave the distance
+    # head at the labels' variance for several hundred steps; they are cheap, so they get more epochs.
+    model_epochs={"gnm": 8, "viking": 6, "lbpm": 4, "gbpm": 15},
     data={"gbpm": {"tile": 128, "tiles_per_epoch": 128}},
 )
 
