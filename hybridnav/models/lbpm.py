@@ -3,15 +3,28 @@
 Per frame: EfficientNet trunk → LSS lift (76 depth bins, stride 8) → fast BEV pooling with the
 plan precomputed for the fixed camera → 100×100×C BEV → a per-frame BEV stem (stride 4, 25×25).
 The P context stems and the current one are stacked on channels and fused by a small BEV CNN
-into the observation embedding. The goal image is embedded from the trunk's pooled stride-32
-features. Posterior p(z | o_w, o_{t−P:t}) = GaussianLatent([goal, obs]) in navigation mode, prior
-N(0, I) in exploration mode; the decoder maps (obs, z) to temporal distance, H waypoints
-(x, y cumulative in metres, unit (cos, sin)) and the goal's GNSS offset (metres, robot frame).
+into the observation embedding. Posterior p(z | o_w, o_{t−P:t}) = GaussianLatent([goal, obs]) in
+navigation mode, prior N(0, I) in exploration mode; the decoder maps (obs, z) to temporal
+distance, H waypoints (x, y cumulative in metres, unit (cos, sin)) and the goal's GNSS offset
+(metres, robot frame).
+
+How the goal enters the posterior (`goal_encoder`) is the one place the paper leaves open ("based
+on the ViKiNG architecture", "incorporates the BEV view transformation"), and it decides whether
+the model learns:
+- "stacked" (default): ViKiNG's q(z | o_w, o_t), a MobileNet over the current and goal images
+  stacked on channels, so the first convolution compares them pixel by pixel;
+- "bev": the goal lifted into BEV like an observation, its 25×25 code stacked with the current one;
+- "pooled": the goal's pooled stride-32 trunk features alone (late fusion; the first design).
+On this project's CPU, "pooled" stayed at chance for 4 epochs and "bev" collapsed its posterior
+(KL 0.17 nats, distance rank correlation 0.02 after 300 steps), while "stacked" reached 92% far/close
+in 600 steps (docs/reproducing.md). The BEV layers use GroupNorm (`bev_norm`): BatchNorm's running
+statistics of mostly empty BEV grids made train- and eval-mode predictions disagree.
 
 Loss (VIB, eq. 2 of the paper): MSE(d) + λ·(MSE(waypoints | action_mask) + MSE(gnss | positive))
-+ β·KL(posterior ‖ N(0, I)) [+ λ_depth·CE(depth bins) with depth_supervision]. Distances enter the
-loss divided by max_distance and GNSS offsets divided by gnss_scale, so every term is O(1); the
-GNSS term skips negatives, whose goal lies on another trajectory.
++ β·KL(posterior ‖ N(0, I)) (free bits per dimension when free_bits > 0) [+ λ_depth·CE(depth bins)
+with depth_supervision]. Distances enter the loss divided by max_distance and GNSS offsets divided
+by gnss_scale, so every term is O(1); the GNSS term skips negatives, whose goal lies on another
+trajectory.
 
 Deployment cache: everything computed from ONE frame (the per-frame BEV stem output, its BEV
 summary, and for goals the goal embedding input) is kept in an LRU keyed by the caller's frame
