@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -193,3 +194,38 @@ def test_a_planner_without_a_training_interface_is_refused_in_one_line(tmp_path:
     with pytest.raises(HybridnavError, match="not a LearnedLocalModel") as err:
         fit(ArcsOnly(), TinyData(), tmp_path / "run", model_name="arcs", epochs=1, device="cpu")
     assert "\n" not in str(err.value) and "hybridnav train" in str(err.value)
+
+
+class InterruptedData(TinyData):
+    """Stops the run at the start of epoch `stop` (0-based), as a kill between epochs would."""
+
+    def __init__(self, stop: int) -> None:
+        super().__init__()
+        self.stop = stop
+
+    def train_batches(self, epoch, batch_size, seed):
+        if epoch == self.stop:
+            raise KeyboardInterrupt
+        return super().train_batches(epoch, batch_size, seed)
+
+
+def test_cosine_schedule_resumes_on_the_same_curve_and_curves_are_written(tmp_path: Path):
+    settings = dict(model_name="tiny-train-test", epochs=3, batch_size=8, device="cpu", lr_schedule="cosine")
+    full = _fresh()
+    history = fit(full, TinyData(), tmp_path / "full", **settings)
+    with pytest.raises(KeyboardInterrupt):
+        fit(_fresh(), InterruptedData(stop=1), tmp_path / "part", **settings)
+    resumed = _fresh(seed=99)
+    again = fit(resumed, TinyData(), tmp_path / "part", **settings)
+    assert [r["lr_end"] for r in again] == [r["lr_end"] for r in history]
+    assert _same(_weights(full), _weights(resumed))
+    assert history[-1]["lr_end"] < history[0]["lr_end"]
+    with pytest.raises(HybridnavError, match="planned_epochs"):  # a longer run would change the curve
+        fit(_fresh(), TinyData(), tmp_path / "part", **{**settings, "epochs": 5})
+    with (tmp_path / "full" / "curves.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["epoch"]) for r in rows] == [1, 2, 3] and "test_loss" in rows[0]
+    assert (tmp_path / "full" / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "full" / "curves.rrd").stat().st_size > 0
+    with pytest.raises(HybridnavError, match="lr schedule"):
+        fit(_fresh(), TinyData(), tmp_path / "bad", **{**settings, "lr_schedule": "linear"})

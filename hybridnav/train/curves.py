@@ -17,8 +17,10 @@ from typing import Any
 from hybridnav.data.files import atomic_write
 
 CSV_NAME, PNG_NAME, RRD_NAME = "curves.csv", "curves.png", "curves.rrd"
-# Per-epoch metrics that are not losses: accuracies and errors, drawn in their own panel.
-_METRIC_PREFIXES = ("test_le", "test_far_close", "test_mae", "test_spearman", "test_iou", "test_auc")
+# Per-epoch metrics that are not losses: shares in [0, 1] and errors in their own units, each in a panel.
+_SHARE_PREFIXES = ("test_le", "test_far_close", "test_spearman", "test_iou", "test_auc")
+_ERROR_PREFIXES = ("test_mae",)
+_METRIC_PREFIXES = _SHARE_PREFIXES + _ERROR_PREFIXES
 
 
 def _numeric(history: Sequence[dict[str, Any]]) -> list[str]:
@@ -62,10 +64,12 @@ def _write_png(path: Path, history: Sequence[dict[str, Any]], keys: list[str], t
 
     losses = [k for k in keys if (k.startswith(("train_", "test_")) and not _is_metric(k)
                                   and not k.endswith("seconds"))]
-    metrics = [k for k in keys if _is_metric(k)]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    shares = [k for k in keys if k.startswith(_SHARE_PREFIXES)]
+    errors = [k for k in keys if k.startswith(_ERROR_PREFIXES)]
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
     epochs = [row.get("epoch") for row in history]
-    for ax, group, label in ((axes[0], losses, "loss (log scale)"), (axes[1], metrics, "test metric")):
+    for ax, group, label in ((axes[0], losses, "loss (log scale)"), (axes[1], shares, "test share (0–1)"),
+                             (axes[2], errors, "test error (steps)")):
         for key in group:
             values = [row.get(key, math.nan) for row in history]
             ax.plot(epochs, values, marker="o", ls="--" if key.startswith("train_") else "-", label=key)

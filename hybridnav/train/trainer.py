@@ -110,10 +110,12 @@ def _batch_len(batch: Batch) -> int:
     return int(first.shape[0])
 
 
-def _hyper(model_name: str, lr: float, batch_size: int, seed: int, bf16: bool, lr_schedule: str) -> dict[str, Any]:
+def _hyper(model_name: str, lr: float, batch_size: int, seed: int, bf16: bool, lr_schedule: str,
+           epochs: int) -> dict[str, Any]:
     hyper = {"model_name": model_name, "lr": lr, "batch_size": batch_size, "seed": seed, "bf16": bf16}
     if lr_schedule != "constant":  # absent means constant, so checkpoints from before schedules still resume
-        hyper["lr_schedule"] = lr_schedule
+        # A decaying rate is a function of the planned length, so a run can only resume towards it.
+        hyper.update(lr_schedule=lr_schedule, planned_epochs=epochs)
     return hyper
 
 
@@ -170,7 +172,7 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
         model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     # Data that can order batches in more than one way says how (LocalTrainingData.sampling).
-    hyper = {**_hyper(model_name, lr, batch_size, seed, bf16, lr_schedule), **getattr(data, "sampling", dict)()}
+    hyper = {**_hyper(model_name, lr, batch_size, seed, bf16, lr_schedule, epochs), **getattr(data, "sampling", dict)()}
     start, history = 0, []
     if resume and has_checkpoint(out):
         start, history = _resume(model, optimizer, out, kind, hyper)
