@@ -8,6 +8,7 @@ command that runs other commands (`reproduce`) needs no import back into this mo
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from hybridnav.cli import bench, data, eval, gbpm, plugins, reproduce, train, world
@@ -28,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     choose_gl_backend()
+    # OpenMP's default busy-waiting keeps idle threads spinning; on this project's shared 2-core CPU that
+    # made a training batch about 15x slower. Set before any command imports torch; a user's value wins.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
