@@ -1,6 +1,7 @@
 """`hybridnav reproduce`: checkpoint wiring (quick), and the whole quick pipeline (slow)."""
 
 import json
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -47,3 +48,22 @@ def test_reproduce_quick_end_to_end(tmp_path):
     subprocess.run([sys.executable, "-m", "hybridnav.cli.main", "reproduce", "--quick", "--out", str(out)],
                    check=True, timeout=600)
     assert json.loads((out / "reproduce.json").read_text())["closed_loop"]["ran"] == 0
+
+
+@pytest.mark.slow
+def test_reproduce_cpu_plan_fits_the_hour_and_its_models_learn(tmp_path):
+    """The whole cpu plan (about an hour on 2 cores): stage times recorded, the budget kept, held-out
+    Table I above chance with intervals, 30 episodes per agent and band. docs/reproducing.md has the
+    measured figures and the targets it does not reach."""
+    out = tmp_path / "cpu"
+    subprocess.run([sys.executable, "-m", "hybridnav.cli.main", "reproduce", "--plan", "cpu", "--out", str(out)],
+                   check=True, timeout=2 * 3600)
+    summary = json.loads((out / "reproduce.json").read_text())
+    assert summary["total_wall_s"] <= 3600
+    assert {"data", "train lbpm", "table1", "closed loop", "report"} <= set(summary["stages"])
+    rows = json.loads((out / "table1" / "table1.json").read_text())["rows"]
+    est, low, high = rows["lbpm"]["far_close"]
+    assert low > 75.0 and low <= est <= high
+    with sqlite3.connect(out / "closed-loop" / "results.sqlite") as db:
+        cells = [n for (n,) in db.execute("select count(*) from episodes group by agent, scenario")]
+    assert cells and min(cells) >= 30
