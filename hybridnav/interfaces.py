@@ -80,13 +80,17 @@ class LocalScene:
     """What a classical local planner plans from at one decision: geometry, not pixels.
 
     The stack builds it from the current observation, so a planner needs no simulator and no map
-    to read depth, the camera and the goal.
+    to read depth, the camera and the goal. Odometry and the measured velocity are what a robot
+    has too: a planner keeps obstacles it has driven past with the first (a rolling local costmap)
+    and samples only velocities it can reach with the second (a dynamic window).
     """
 
     camera: CameraModel  # intrinsics and mounting of the camera the depth image comes from
     goal: np.ndarray  # (2,) current target in the robot frame, metres (x forward, y left), from GNSS
     depth: np.ndarray | None = None  # (H, W) float32 z-depth in metres, inf where nothing is in range
     time: float = 0.0  # seconds on the robot's clock
+    pose: np.ndarray | None = None  # (3,) odometry x, y, yaw: where the robot is in its odometry frame
+    velocity: np.ndarray | None = None  # (2,) measured (v, ω)
 
 
 class LocalPlanner(ABC):

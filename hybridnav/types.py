@@ -135,7 +135,7 @@ class Observation:
     pose: np.ndarray  # (3,) odometry x, y, yaw in the world frame
     gnss: np.ndarray  # (2,) lat, lon (may be noisy)
     time: float
-    depth: np.ndarray | None = None  # (H, W) float32 metres, for training supervision only
+    depth: np.ndarray | None = None  # (H, W) float32 z-depth metres: training labels, and what a depth planner reads
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))  # measured (v, omega)
 
 

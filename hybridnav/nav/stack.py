@@ -214,7 +214,8 @@ class NavigationStack:
     def _planner_inputs(self, obs: Observation, pose: np.ndarray, goal: np.ndarray, t: float) -> dict[str, Any]:
         """propose()'s arguments: frames and their ids for a planner that takes images, the scene for all."""
         inputs: dict[str, Any] = {"context": None, "current": None, "goal": None, "frame_ids": None, "goal_id": None,
-                                  "scene": LocalScene(self.robot.camera, world_to_robot(goal, pose), obs.depth, t)}
+                                  "scene": LocalScene(self.robot.camera, world_to_robot(goal, pose), obs.depth, t,
+                                                     pose.copy(), np.asarray(obs.velocity, dtype=np.float64))}
         if self.frames is not None:
             # The current frame is this step's image (rendered for the decision), captured or not.
             current, current_id = self.frames.current(t, obs.rgb)

@@ -1,0 +1,165 @@
+"""`dwa`: a dynamic-window local planner on a depth-camera costmap, the classical row every learned model meets.
+
+Fox, Burgard & Thrun, "The Dynamic Window Approach to Collision Avoidance" (IEEE RAM 4(1), 1997):
+sample velocity pairs (v, ω) that the base can reach from its measured velocity within `window_s`
+(the dynamic window), roll each out as a circular arc for `sim_time_s`, drop the ones that hit
+an obstacle, and score the rest. Each rollout is checked over its whole length, so every
+admissible one can also brake to a stop before any obstacle (Fox's admissibility: v·sim_time ≥
+v²/(2·accel_v) for the defaults). The scores follow the critics of Nav2's DWB controller, in
+this planner's own units of seconds:
+
+- obstacle (DWB's BaseObstacle / ObstacleFootprint): a rollout whose centre comes within
+  `robot_radius_m` of an obstacle mark is rejected; otherwise it pays w_obstacle·exp(−k·(c − r)),
+  c its smallest clearance, the decay of Nav2's inflation layer (hybridnav.planners.costmap.inflate);
+- goal distance and progress (DWB's GoalDist; PathDist needs a route, which the corridor selector
+  brings): w_goal_dist·|goal − end| / v_max, the time still to drive after the rollout;
+- goal alignment (DWB's GoalAlign; PathAlign likewise): w_goal_align·|heading error at the end| / ω_max,
+  the time still to turn.
+
+Their sum plus the rollout's own duration estimates the time to the goal, so Candidates.distance
+is that estimate in the 4 Hz steps of the learned models' temporal distance: the fusion selector's
+(1 − k)·distance term ranks DWA's rollouts as DWA does. DWB's Oscillation critic is not needed:
+the dynamic window already bounds how far ω can flip between two decisions.
+
+What it plans from reaches it through the observation (LocalScene: depth, camera, goal from GNSS,
+odometry pose and measured velocity), never through the world. It returns the K cheapest
+admissible rollouts whose end points lie at least `min_separation_m` apart, so a selector has
+distinct options (a route to follow, a map to read) rather than K copies of one arc; when none is
+admissible (the robot is boxed in) it returns those that keep the most clearance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Hashable, Sequence
+from typing import Any
+
+import numpy as np
+
+from hybridnav.errors import HybridnavError
+from hybridnav.geometry import wrap_angle
+from hybridnav.interfaces import LocalPlanner, LocalScene
+from hybridnav.planners.local_costmap import LocalCostmap
+from hybridnav.types import Candidates, RasterMap
+
+RECORD_DT = 0.25  # s per temporal-distance step (the 4 Hz the learned models are trained at)
+DENSE_STEPS = 50  # collision checks per rollout: 5 cm apart at 1 m/s over 2.5 s
+
+
+class DWAPlanner(LocalPlanner):
+    context_size = 0  # no past frames
+    image_size = None  # and no images: it plans from the scene's depth, so the stack skips image work
+
+    def __init__(self, horizon: int = 5, sim_time_s: float = 2.5, v_min: float = 0.1, v_max: float = 1.0,
+                 omega_max: float = 1.0, v_samples: int = 6, omega_samples: int = 21, accel_v: float = 1.0,
+                 accel_omega: float = 2.0, window_s: float = 0.5, robot_radius_m: float = 0.35,
+                 cost_scaling: float = 3.0, w_obstacle: float = 2.0, w_goal_dist: float = 1.0,
+                 w_goal_align: float = 0.5, min_separation_m: float = 0.25, costmap_extent_m: float = 4.0,
+                 costmap_resolution_m: float = 0.1, min_height_m: float = 0.1, max_height_m: float = 1.5,
+                 memory_s: float = 4.0) -> None:
+        values = {"horizon": horizon, "sim_time_s": sim_time_s, "v_min": v_min, "v_max": v_max,
+                  "omega_max": omega_max, "v_samples": v_samples, "omega_samples": omega_samples,
+                  "accel_v": accel_v, "accel_omega": accel_omega, "window_s": window_s,
+                  "robot_radius_m": robot_radius_m, "cost_scaling": cost_scaling, "w_obstacle": w_obstacle,
+                  "w_goal_dist": w_goal_dist, "w_goal_align": w_goal_align, "min_separation_m": min_separation_m}
+        ok = {"horizon": horizon >= 1, "sim_time_s": sim_time_s > 0, "v_min": 0 < v_min <= v_max,
+              "v_max": v_max > 0, "omega_max": omega_max > 0, "v_samples": v_samples >= 1,
+              "omega_samples": omega_samples >= 1, "accel_v": accel_v > 0, "accel_omega": accel_omega > 0,
+              "window_s": window_s >= 0, "robot_radius_m": robot_radius_m >= 0, "cost_scaling": cost_scaling > 0,
+              "w_obstacle": w_obstacle >= 0, "w_goal_dist": w_goal_dist >= 0, "w_goal_align": w_goal_align >= 0,
+              "min_separation_m": min_separation_m >= 0}
+        for key, good in ok.items():
+            if not (good and math.isfinite(values[key])):
+                raise HybridnavError(f"local_model 'dwa': key '{key}' = {values[key]!r} is out of range; need "
+                                     "0 < v_min <= v_max, positive times, limits and sample counts, weights >= 0")
+        reach = v_max * sim_time_s + robot_radius_m
+        if costmap_extent_m < reach:
+            raise HybridnavError(f"local_model 'dwa': key 'costmap_extent_m' = {costmap_extent_m} m is shorter than "
+                                 f"a rollout's reach v_max·sim_time_s + robot_radius_m = {reach:g} m; raise it")
+        self.horizon, self.sim_time = horizon, sim_time_s
+        self.v_min, self.v_max, self.omega_max = v_min, v_max, omega_max
+        self.v_samples, self.omega_samples = v_samples, omega_samples
+        self.accel_v, self.accel_omega, self.window_s = accel_v, accel_omega, window_s
+        self.radius, self.cost_scaling = robot_radius_m, cost_scaling
+        self.w_obstacle, self.w_goal_dist, self.w_goal_align = w_obstacle, w_goal_dist, w_goal_align
+        self.min_separation = min_separation_m
+        try:
+            self.costmap = LocalCostmap(costmap_extent_m, costmap_resolution_m, min_height_m, max_height_m, memory_s)
+        except HybridnavError as exc:
+            raise HybridnavError(f"local_model 'dwa': {exc}") from exc
+
+    # ------------------------------------------------------------------ sampling and rollouts
+    def window(self, velocity: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The sampled v (Vs,) and ω (Ws,): the velocity box, narrowed to what the base reaches from its
+        measured velocity within window_s (window_s = 0 or no measurement: the whole box)."""
+        v_lo, v_hi, w_lo, w_hi = self.v_min, self.v_max, -self.omega_max, self.omega_max
+        if velocity is not None and self.window_s > 0:
+            v0, w0 = (float(x) for x in np.asarray(velocity, dtype=np.float64).reshape(2))
+            if math.isfinite(v0) and math.isfinite(w0):
+                v0, w0 = min(max(v0, v_lo), v_hi), min(max(w0, w_lo), w_hi)
+                dv, dw = self.accel_v * self.window_s, self.accel_omega * self.window_s
+                v_lo, v_hi = max(v_lo, v0 - dv), min(v_hi, v0 + dv)
+                w_lo, w_hi = max(w_lo, w0 - dw), min(w_hi, w0 + dw)
+        return np.linspace(v_lo, v_hi, self.v_samples), np.linspace(w_lo, w_hi, self.omega_samples)
+
+    @staticmethod
+    def arcs(v: np.ndarray, omega: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Poses (N, T, 3) x, y, θ in the robot frame after driving (v, ω) (N,) for times t (T,)."""
+        v, w = v[:, None], omega[:, None]
+        theta = w * t[None, :]
+        straight = np.abs(w) < 1e-9
+        safe = np.where(straight, 1.0, w)
+        x = np.where(straight, v * t, v * np.sin(theta) / safe)
+        y = np.where(straight, 0.0, v * (1.0 - np.cos(theta)) / safe)
+        return np.stack([x, y, theta], axis=-1)
+
+    # ------------------------------------------------------------------ critics
+    def score(self, poses: np.ndarray, clearance: RasterMap, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(admissible (N,), cost (N,) in seconds to the goal) of dense rollouts (N, T, 3)."""
+        c = clearance.sample(poses[..., :2], outside=np.inf)  # metres to the nearest mark; off the grid: none seen
+        c_min = c[:, 1:].min(axis=1)  # the start pose is where the robot already is
+        admissible = c_min > self.radius
+        obstacle = np.exp(-self.cost_scaling * np.maximum(c_min - self.radius, 0.0))
+        end = poses[:, -1]
+        to_goal = goal[None, :] - end[:, :2]
+        heading_error = np.abs(wrap_angle(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - end[:, 2]))
+        cost = (self.sim_time + self.w_goal_dist * np.linalg.norm(to_goal, axis=1) / self.v_max
+                + self.w_goal_align * heading_error / self.omega_max + self.w_obstacle * obstacle)
+        return admissible, cost
+
+    def _choose(self, ends: np.ndarray, order: np.ndarray, k: int) -> list[int]:
+        """Up to k indices in `order` (best first) whose end points are min_separation apart."""
+        chosen: list[int] = []
+        for i in order:
+            if all(np.linalg.norm(ends[i] - ends[j]) >= self.min_separation for j in chosen):
+                chosen.append(int(i))
+                if len(chosen) == k:
+                    break
+        return chosen
+
+    # ------------------------------------------------------------------ LocalPlanner
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None,
+                scene: LocalScene | None = None) -> Candidates:
+        if num_candidates < 1:
+            raise HybridnavError(f"local_model 'dwa': num_candidates must be >= 1, got {num_candidates}")
+        if scene is None or scene.depth is None:
+            raise HybridnavError("local_model 'dwa' plans from a depth image: pass scene=LocalScene(..., depth=...) "
+                                 "with the observation's depth (a world that renders depth, such as mujoco-outdoor)")
+        target = np.asarray(scene.goal, dtype=np.float64).reshape(2)
+        clearance = self.costmap.update(scene.depth, scene.camera, scene.pose, scene.time)
+        vs, ws = self.window(scene.velocity)
+        v, w = (g.ravel() for g in np.meshgrid(vs, ws, indexing="ij"))
+        t = np.linspace(0.0, self.sim_time, DENSE_STEPS + 1)
+        poses = self.arcs(v, w, t)
+        admissible, cost = self.score(poses, clearance, target)
+        if admissible.any():
+            order = np.flatnonzero(admissible)[np.argsort(cost[admissible], kind="stable")]
+        else:  # boxed in: the rollouts that keep the most clearance, cheapest first among equals
+            c_min = clearance.sample(poses[:, 1:, :2], outside=np.inf).min(axis=1)
+            order = np.lexsort((cost, -c_min))
+        chosen = np.array(self._choose(poses[:, -1, :2], order, num_candidates))
+        at = np.round(np.arange(1, self.horizon + 1) * DENSE_STEPS / self.horizon).astype(np.int64)
+        sel = poses[chosen][:, at]
+        waypoints = np.stack([sel[..., 0], sel[..., 1], np.cos(sel[..., 2]), np.sin(sel[..., 2])], axis=-1)
+        return Candidates(waypoints, cost[chosen] / RECORD_DT, np.repeat(target[None], len(chosen), axis=0))
