@@ -1,8 +1,8 @@
 """An experiment's agent: the library's NavigationStack built from an AgentSpec through the registry.
 
 The harness only drives the stack (hybridnav.nav); what the agent is made of and how it navigates
-live there. This module adds what the harness reports about an agent: whether its learned local
-model runs without trained weights.
+live there. This module adds what the harness reports about an agent: whether its local planner is
+learned at all, and whether a learned one runs without trained weights.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ class Agent:
     spec: AgentSpec
     stack: NavigationStack
     random_init: bool  # a learned local model without a checkpoint (flagged in reports); a plugin planner is not
+    learned: bool  # the local planner has weights (a LearnedLocalModel): what classes agents in the reports
 
 
 def build_local_planner(spec: AgentSpec) -> LocalPlanner:
@@ -44,4 +45,5 @@ def build_agent(spec: AgentSpec) -> Agent:
     global_planner = spec.global_planner.build() if spec.global_planner else None
     stack = NavigationStack(local, spec.selector.build(), spec.tracker.build(), global_model, global_planner,
                             spec.stack)
-    return Agent(spec, stack, random_init=spec.checkpoint is None and isinstance(local, LearnedLocalModel))
+    learned = isinstance(local, LearnedLocalModel)
+    return Agent(spec, stack, random_init=spec.checkpoint is None and learned, learned=learned)

@@ -109,7 +109,7 @@ def run_episode(world: World, agent: Agent, plan: EpisodePlan, scenario: Scenari
         # What the selector had to choose between: mean pairwise end-point distance of the K candidates.
         "candidate_spread_m": float(np.nanmean(timings.candidate_spread_m)) if timings.candidate_spread_m
         else float("nan"),
-        "random_init": bool(agent.random_init),
+        "random_init": bool(agent.random_init), "learned_local_model": bool(agent.learned),
     })
     return metrics, traj
 

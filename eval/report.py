@@ -2,7 +2,9 @@
 
 Tables II (success per difficulty, Wilson 95% intervals) and III (average displacement and velocity,
 bootstrap 95% intervals) use the exploration scenarios without degradation knobs, with the paper's
-figures beside ours. Ablation tables group agents (or scenarios) that differ in exactly one setting,
+figures beside ours. When agents of more than one class ran (classical: no learned local model;
+hybrid: a learned one inside a global route; learned), one table puts the classes side by side per
+band and route. Ablation tables group agents (or scenarios) that differ in exactly one setting,
 so each table isolates one cause. Everything is written as Markdown (report.md, linking the rest),
 CSV and PNG.
 
@@ -23,6 +25,8 @@ from hybridnav.eval.experiment import DIFFICULTY_BANDS
 from hybridnav.eval.stats import bootstrap_ci, wilson_interval
 from hybridnav.eval.store import EpisodeRow, ResultStore
 from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import LearnedLocalModel
+from hybridnav.registry import get
 
 DIFFICULTIES = list(DIFFICULTY_BANDS)
 # The paper's Table II (successes out of 5) and Table III (m, m/s), keyed by (local model, global model).
@@ -40,6 +44,30 @@ def _component(config: dict[str, Any], key: str) -> str | None:
 
 def paper_key(config: dict[str, Any]) -> tuple[str | None, str | None]:
     return _component(config, "local_model"), _component(config, "global_model")
+
+
+AGENT_CLASSES = ("classical", "hybrid", "learned")
+
+
+def agent_class(config: dict[str, Any], learned_local_model: bool) -> str:
+    """classical: no learned local model; hybrid: a learned one kept in a global planner's route; learned: a
+    learned one choosing by itself (with or without a map)."""
+    if not learned_local_model:
+        return "classical"
+    return "hybrid" if config.get("global_planner") else "learned"
+
+
+def learned_local_model(rows: list[EpisodeRow], config: dict[str, Any]) -> bool:
+    """Whether an agent's local planner has weights: as its episodes recorded it, or (a store written before
+    they did) as the registry's class says; a planner this process cannot find counts as learned."""
+    flags = [r.metrics["learned_local_model"] for r in rows if "learned_local_model" in r.metrics]
+    if flags:
+        return bool(flags[0])
+    try:
+        factory = get("local_model", str(_component(config, "local_model")))
+    except HybridnavError:
+        return True
+    return not isinstance(factory, type) or issubclass(factory, LearnedLocalModel)
 
 
 def difficulty(row: EpisodeRow) -> str | None:
@@ -171,6 +199,33 @@ class Report:
             t.add(agent, fmt_mean([r.metrics.get("displacement_m") for r in mine]), *per,
                   fmt_mean([r.metrics.get("avg_velocity_mps") for r in mine], 2),
                   paper[0] if paper else "–", paper[1] if paper else "–")
+        return t
+
+    def side_by_side(self) -> Table | None:
+        """Classical, hybrid and learned agents per band and on the route scenarios; None with one class only."""
+        classes = {a: agent_class(self.agent_configs[a],
+                                  learned_local_model([r for r in self.rows if r.agent == a], self.agent_configs[a]))
+                   for a in self.agents}
+        if len(set(classes.values())) < 2:
+            return None
+        routes = [s for s in self.scenarios
+                  if self.scenario_configs[s].get("kind") == "route" and not self.scenario_configs[s].get("world")]
+        t = Table("Classical, hybrid and learned side by side",
+                  ["class", "agent", "map", "route planner", "Easy <10 m", "Medium 10–20 m", "Hard >20 m", *routes,
+                   "episodes with a collision"],
+                  "Successes/trials (rate [Wilson 95% CI]) on the scenarios without degradation knobs. Classical: no "
+                  "learned local model; hybrid: a learned local model kept in a global route's corridor; learned: a "
+                  "learned local model choosing by itself. Collisions pool every cell of the row.")
+        for cls in AGENT_CLASSES:
+            for agent in (a for a in self.agents if classes[a] == cls):
+                config = self.agent_configs[agent]
+                cells = [[r for r in self._of(agent, self.table_rows) if difficulty(r) == d] for d in DIFFICULTIES]
+                cells += [[r for r in self._of(agent) if r.scenario == s] for s in routes]
+                pooled = [r for cell in cells for r in cell]
+                t.add(cls, agent, _component(config, "global_model") or "none",
+                      _component(config, "global_planner") or "–",
+                      *[fmt_rate(sum(bool(r.metrics["success"]) for r in cell), len(cell)) for cell in cells],
+                      fmt_rate(sum(bool(r.metrics.get("collisions")) for r in pooled), len(pooled)))
         return t
 
     def per_scenario(self) -> Table:
@@ -331,7 +386,7 @@ def write_report(store_dir: str | Path, out_dir: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     report = Report(rows, list(meta.get("experiment", {}).get("agents", [])))
     name = meta.get("experiment", {}).get("name", Path(store_dir).name)
-    tables = [report.table2(), report.table3(), report.per_scenario()]
+    tables = [report.table2(), report.table3(), *[t for t in (report.side_by_side(),) if t], report.per_scenario()]
     tables += [t for t in (report.routes(),) if t] + report.ablations() + [t for t in (report.failures(),) if t]
     parts = [f"# Closed-loop evaluation: {name}", "",
              f"{len(rows)} episodes in the store ({len(report.ok)} ran to the end, "

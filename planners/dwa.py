@@ -62,8 +62,8 @@ class DWAPlanner(LocalPlanner):
                   "accel_v": accel_v, "accel_omega": accel_omega, "window_s": window_s,
                   "robot_radius_m": robot_radius_m, "cost_scaling": cost_scaling, "w_obstacle": w_obstacle,
                   "w_goal_dist": w_goal_dist, "w_goal_align": w_goal_align, "min_separation_m": min_separation_m}
-        ok = {"horizon": horizon >= 1, "sim_time_s": sim_time_s > 0, "v_min": 0 < v_min <= v_max,
-              "v_max": v_max > 0, "omega_max": omega_max > 0, "v_samples": v_samples >= 1,
+        ok = {"horizon": horizon >= 1, "sim_time_s": sim_time_s > 0, "v_max": v_max > 0,
+              "v_min": 0 < v_min <= v_max, "omega_max": omega_max > 0, "v_samples": v_samples >= 1,
               "omega_samples": omega_samples >= 1, "accel_v": accel_v > 0, "accel_omega": accel_omega > 0,
               "window_s": window_s >= 0, "robot_radius_m": robot_radius_m >= 0, "cost_scaling": cost_scaling > 0,
               "w_obstacle": w_obstacle >= 0, "w_goal_dist": w_goal_dist >= 0, "w_goal_align": w_goal_align >= 0,

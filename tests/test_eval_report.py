@@ -89,3 +89,44 @@ def test_corrupt_store_is_one_line_error(tmp_path: Path) -> None:
     with pytest.raises(HybridnavError, match="not a readable result store") as err:
         write_report(tmp_path, tmp_path / "rep")
     assert "\n" not in str(err.value)
+
+
+def test_classical_hybrid_and_learned_side_by_side(tmp_path: Path) -> None:
+    ceiling = AgentSpec("ceiling", spec("local_model", "dwa"), spec("selector", "corridor"), spec("tracker", "mpc"),
+                        global_model=spec("global_model", "ground-truth"),
+                        global_planner=spec("global_planner", "grid-astar"))
+    hybrid = AgentSpec("hybrid", spec("local_model", "lbpm"), spec("selector", "corridor"), spec("tracker", "mpc"),
+                       checkpoint="/ckpt", global_model=spec("global_model", "gbpm"),
+                       global_planner=spec("global_planner", "ompl-bitstar"))
+    learned = make_agent("LBPM+GBPM", "lbpm", "gbpm")
+    easy = ScenarioSpec("easy", difficulty="easy", min_distance_m=4, max_distance_m=10)
+    route = ScenarioSpec("route 65 m", kind="route")
+    with ResultStore(tmp_path / "store") as store:
+        for agent, flag in ((learned, None), (hybrid, None), (ceiling, False)):  # no flag: an older store
+            for seed in range(4):
+                for scenario in (easy, route):
+                    task = EpisodeTask(agent, scenario, spec("world", "w"), seed, None)
+                    metrics = {"success": seed < (3 if agent is ceiling else 1), "collisions": int(seed == 3),
+                               "goal_distance_m": 8.0, "kind": scenario.kind, "difficulty": scenario.difficulty,
+                               "waypoints_reached": 1, "waypoints_total": 1}
+                    if flag is not None:
+                        metrics["learned_local_model"] = flag
+                    store.put(task, {"status": "ok", "metrics": metrics, "trajectory": [[0, 0, 0, 0]],
+                                     "goals": [[8.0, 0.0]], "start": [0, 0, 0], "world_key": "w1"})
+    text = write_report(tmp_path / "store", tmp_path / "rep").read_text()
+    assert "### Classical, hybrid and learned side by side" in text
+    rows = list(csv.reader((tmp_path / "rep" / "classical__hybrid_and_learned_side_by_side.csv").open()))
+    assert rows[0] == ["class", "agent", "map", "route planner", "Easy <10 m", "Medium 10–20 m", "Hard >20 m",
+                       "route 65 m", "episodes with a collision"]
+    assert [r[:4] for r in rows[1:]] == [["classical", "ceiling", "ground-truth", "grid-astar"],
+                                         ["hybrid", "hybrid", "gbpm", "ompl-bitstar"],
+                                         ["learned", "LBPM+GBPM", "gbpm", "–"]]
+    lo, hi = wilson_interval(3, 4)
+    assert rows[1][4] == rows[1][7] == f"3/4 (75% [{100 * lo:.0f}–{100 * hi:.0f}])" and rows[1][5] == "–"
+    assert rows[1][8].startswith("2/8") and rows[3][4].startswith("1/4")
+
+
+def test_one_class_only_adds_no_side_by_side_table(tmp_path: Path) -> None:
+    with ResultStore(tmp_path / "store") as store:
+        put(store, make_agent("LBPM", "lbpm"), ScenarioSpec("easy", difficulty="easy"), 0, True, 8.0, 8.0)
+    assert "side by side" not in write_report(tmp_path / "store", tmp_path / "rep").read_text()
