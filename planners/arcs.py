@@ -20,6 +20,8 @@ RECORD_DT = 0.25  # s per temporal-distance step (the 4 Hz the learned models ar
 
 
 class ArcFan(LocalPlanner):
+    """K constant-curvature arcs fanned around the heading, blind to the camera; no training."""
+
     context_size = 0  # looks at no past frames
     image_size = None  # nor at the current one: the stack skips image work for it
 

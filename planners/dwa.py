@@ -47,6 +47,14 @@ DENSE_STEPS = 50  # collision checks per rollout: 5 cm apart at 1 m/s over 2.5 s
 
 
 class DWAPlanner(LocalPlanner):
+    """Dynamic-window arcs on a depth-camera costmap, scored like Nav2's DWB critics; no training.
+
+    Keys: the rollouts (`horizon` waypoints over `sim_time_s`, `v_samples` × `omega_samples` in
+    [v_min, v_max] × [−omega_max, omega_max], narrowed by `window_s` of `accel_v`, `accel_omega`), the
+    critics' weights (seconds), the footprint (`robot_radius_m`, `cost_scaling` of the inflation decay)
+    and the local costmap (`costmap_*`, the obstacle height band, `memory_s`).
+    """
+
     context_size = 0  # no past frames
     image_size = None  # and no images: it plans from the scene's depth, so the stack skips image work
 
