@@ -22,10 +22,13 @@ is that estimate in the 4 Hz steps of the learned models' temporal distance: the
 the dynamic window already bounds how far ω can flip between two decisions.
 
 What it plans from reaches it through the observation (LocalScene: depth, camera, goal from GNSS,
-odometry pose and measured velocity), never through the world. It returns the K cheapest
-admissible rollouts whose end points lie at least `min_separation_m` apart, so a selector has
-distinct options (a route to follow, a map to read) rather than K copies of one arc; when none is
-admissible (the robot is boxed in) it returns those that keep the most clearance.
+odometry pose and measured velocity), never through the world. It returns, cheapest first, the
+cheapest admissible rollout in each of K equal sectors of the sampled turning rates. The critics
+know the GNSS goal, not the global route (the selector holds that, as PathAlign/PathDist would),
+so K goal-greedy copies of one arc would leave a corridor selector nothing to follow when the route
+turns away from the goal to go around a wall: one rollout per sector keeps every way the window
+allows on offer. When none is admissible (the robot is boxed in) it offers, per sector, the rollout
+that keeps the most clearance.
 """
 
 from __future__ import annotations
@@ -62,20 +65,19 @@ class DWAPlanner(LocalPlanner):
                  omega_max: float = 1.0, v_samples: int = 6, omega_samples: int = 21, accel_v: float = 1.0,
                  accel_omega: float = 2.0, window_s: float = 0.5, robot_radius_m: float = 0.35,
                  cost_scaling: float = 3.0, w_obstacle: float = 2.0, w_goal_dist: float = 1.0,
-                 w_goal_align: float = 0.5, min_separation_m: float = 0.25, costmap_extent_m: float = 4.0,
+                 w_goal_align: float = 0.5, costmap_extent_m: float = 4.0,
                  costmap_resolution_m: float = 0.1, min_height_m: float = 0.1, max_height_m: float = 1.5,
-                 memory_s: float = 4.0) -> None:
+                 memory_s: float = 60.0) -> None:
         values = {"horizon": horizon, "sim_time_s": sim_time_s, "v_min": v_min, "v_max": v_max,
                   "omega_max": omega_max, "v_samples": v_samples, "omega_samples": omega_samples,
                   "accel_v": accel_v, "accel_omega": accel_omega, "window_s": window_s,
                   "robot_radius_m": robot_radius_m, "cost_scaling": cost_scaling, "w_obstacle": w_obstacle,
-                  "w_goal_dist": w_goal_dist, "w_goal_align": w_goal_align, "min_separation_m": min_separation_m}
+                  "w_goal_dist": w_goal_dist, "w_goal_align": w_goal_align}
         ok = {"horizon": horizon >= 1, "sim_time_s": sim_time_s > 0, "v_max": v_max > 0,
               "v_min": 0 < v_min <= v_max, "omega_max": omega_max > 0, "v_samples": v_samples >= 1,
               "omega_samples": omega_samples >= 1, "accel_v": accel_v > 0, "accel_omega": accel_omega > 0,
               "window_s": window_s >= 0, "robot_radius_m": robot_radius_m >= 0, "cost_scaling": cost_scaling > 0,
-              "w_obstacle": w_obstacle >= 0, "w_goal_dist": w_goal_dist >= 0, "w_goal_align": w_goal_align >= 0,
-              "min_separation_m": min_separation_m >= 0}
+              "w_obstacle": w_obstacle >= 0, "w_goal_dist": w_goal_dist >= 0, "w_goal_align": w_goal_align >= 0}
         for key, good in ok.items():
             if not (good and math.isfinite(values[key])):
                 raise HybridnavError(f"local_model 'dwa': key '{key}' = {values[key]!r} is out of range; need "
@@ -90,7 +92,6 @@ class DWAPlanner(LocalPlanner):
         self.accel_v, self.accel_omega, self.window_s = accel_v, accel_omega, window_s
         self.radius, self.cost_scaling = robot_radius_m, cost_scaling
         self.w_obstacle, self.w_goal_dist, self.w_goal_align = w_obstacle, w_goal_dist, w_goal_align
-        self.min_separation = min_separation_m
         try:
             self.costmap = LocalCostmap(costmap_extent_m, costmap_resolution_m, min_height_m, max_height_m, memory_s)
         except HybridnavError as exc:
@@ -135,15 +136,11 @@ class DWAPlanner(LocalPlanner):
                 + self.w_goal_align * heading_error / self.omega_max + self.w_obstacle * obstacle)
         return admissible, cost
 
-    def _choose(self, ends: np.ndarray, order: np.ndarray, k: int) -> list[int]:
-        """Up to k indices in `order` (best first) whose end points are min_separation apart."""
-        chosen: list[int] = []
-        for i in order:
-            if all(np.linalg.norm(ends[i] - ends[j]) >= self.min_separation for j in chosen):
-                chosen.append(int(i))
-                if len(chosen) == k:
-                    break
-        return chosen
+    @staticmethod
+    def per_sector(order: np.ndarray, sector: np.ndarray) -> np.ndarray:
+        """The first sample of `order` (best first) in each sector, still best first."""
+        _, first = np.unique(sector[order], return_index=True)
+        return order[np.sort(first)]
 
     # ------------------------------------------------------------------ LocalPlanner
     def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
@@ -158,6 +155,7 @@ class DWAPlanner(LocalPlanner):
         clearance = self.costmap.update(scene.depth, scene.camera, scene.pose, scene.time)
         vs, ws = self.window(scene.velocity)
         v, w = (g.ravel() for g in np.meshgrid(vs, ws, indexing="ij"))
+        sector = np.tile(np.arange(len(ws)) * num_candidates // len(ws), len(vs))  # K sectors of ω
         t = np.linspace(0.0, self.sim_time, DENSE_STEPS + 1)
         poses = self.arcs(v, w, t)
         admissible, cost = self.score(poses, clearance, target)
@@ -166,7 +164,7 @@ class DWAPlanner(LocalPlanner):
         else:  # boxed in: the rollouts that keep the most clearance, cheapest first among equals
             c_min = clearance.sample(poses[:, 1:, :2], outside=np.inf).min(axis=1)
             order = np.lexsort((cost, -c_min))
-        chosen = np.array(self._choose(poses[:, -1, :2], order, num_candidates))
+        chosen = self.per_sector(order, sector)
         at = np.round(np.arange(1, self.horizon + 1) * DENSE_STEPS / self.horizon).astype(np.int64)
         sel = poses[chosen][:, at]
         waypoints = np.stack([sel[..., 0], sel[..., 1], np.cos(sel[..., 2]), np.sin(sel[..., 2])], axis=-1)

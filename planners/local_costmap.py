@@ -8,9 +8,10 @@ lower than `max_height_m` (tree canopies pass over the robot) are obstacles. The
 projections mark cells of a square grid centred on the robot.
 
 Why a memory: the camera sees ±hfov/2 from 0.3 m ahead of the robot's centre, so whatever is
-beside the robot is out of view exactly when the robot drives past it. Marks are kept in the
-odometry frame for `memory_s` seconds and re-expressed in the current robot frame, as Nav2's
-obstacle layer keeps its marks; the world is static, so no ray clearing is needed.
+beside the robot is out of view exactly when the robot drives past it or turns next to it. Marks
+are kept in the odometry frame and re-expressed in the current robot frame while they stay inside
+the window, as Nav2's rolling obstacle layer keeps its marks, and for at most `memory_s` seconds
+(odometry drifts on a real robot); the world is static, so no ray clearing is needed.
 
 The grid is a RasterMap whose "east" axis is the robot's x (forward) and "north" axis its y (left),
 so the planners' distance transform (hybridnav.planners.costmap.lethal_distance) gives the
@@ -51,7 +52,7 @@ class LocalCostmap:
     """Obstacle marks from successive depth images and the clearance grid around the robot."""
 
     def __init__(self, extent_m: float = 4.0, resolution_m: float = 0.1, min_height_m: float = 0.1,
-                 max_height_m: float = 1.5, memory_s: float = 4.0) -> None:
+                 max_height_m: float = 1.5, memory_s: float = 60.0) -> None:
         values = {"extent_m": extent_m, "resolution_m": resolution_m, "min_height_m": min_height_m,
                   "max_height_m": max_height_m, "memory_s": memory_s}
         ok = {"extent_m": extent_m > 0, "resolution_m": 0 < resolution_m < extent_m, "min_height_m": min_height_m >= 0,
@@ -88,6 +89,7 @@ class LocalCostmap:
             return self._clearance(self._decimate(marks, np.zeros(len(marks)))[0])
         pose = np.asarray(pose, dtype=np.float64)
         recent = self._stamps >= time - self.memory_s
+        recent &= np.abs(world_to_robot(self._marks, pose)).max(axis=1) < self.extent + self.resolution  # in the window
         self._marks, self._stamps = self._decimate(np.vstack([robot_to_world(marks, pose), self._marks[recent]]),
                                                    np.concatenate([np.full(len(marks), float(time)),
                                                                    self._stamps[recent]]))

@@ -82,13 +82,13 @@ def test_on_a_clear_road_the_best_candidate_heads_for_the_goal():
     assert np.allclose(np.hypot(cands.waypoints[..., 2], cands.waypoints[..., 3]), 1.0)
 
 
-def test_candidates_are_distinct_and_ranked_by_estimated_steps_to_the_goal():
-    planner = DWAPlanner(min_separation_m=0.3)
+def test_one_candidate_per_turning_sector_ranked_by_estimated_steps_to_the_goal():
+    planner = DWAPlanner()
     cands = planner.propose(None, None, None, 8, scene=scene((0, 0, 0), (8.0, 0.0), []))
-    ends = cands.waypoints[:, -1, :2]
-    gaps = np.linalg.norm(ends[:, None] - ends[None], axis=-1) + np.eye(len(ends)) * 9
-    assert len(cands) == 8 and gaps.min() >= 0.3
-    assert (np.diff(cands.distance) >= 0).all()
+    assert len(cands) == 8 and (np.diff(cands.distance) >= 0).all()
+    heading = np.sort(np.arctan2(cands.waypoints[:, -1, 3], cands.waypoints[:, -1, 2]))
+    assert heading[0] < -1.5 and heading[-1] > 1.5  # the sharpest turns both ways are on offer
+    assert np.diff(heading).min() > 0.1  # and no two candidates turn alike
     # 8 m at 1 m/s is 32 steps of 0.25 s: the estimate is at least that.
     assert cands.distance[0] >= 32 - 1e-9
 

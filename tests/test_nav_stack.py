@@ -61,6 +61,7 @@ def test_input_size_frame_ids_scene_and_control_period_come_from_the_stack():
     assert len({i for frame in ids for i in frame}) == len(ids)  # one id per frame, never reused
     scene = planner.calls[0]["scene"]
     assert scene.goal == pytest.approx([10.0, 0.0], abs=1e-6) and scene.camera.width == 32
+    assert scene.pose == pytest.approx([-5.0, 0.0, 0.0]) and scene.velocity.shape == (2,)  # odometry, measured
     _episode(stack)  # a second episode restarts the clock, but not the ids
     assert not {i for c in planner.calls[:len(ids)] for i in c["frame_ids"]} & set(planner.calls[-1]["frame_ids"])
 
@@ -89,6 +90,21 @@ def test_privileged_inputs_enter_only_through_their_interface():
     assert "\n" not in str(err.value)
     _episode(stack, overhead=world.overhead_map(), privileged=PrivilegedInputs(world.cost_grid()))
     assert stack.prob_map is not None
+
+
+def test_the_route_is_replanned_when_the_goal_estimate_drifts():
+    world = fakes.FakeWorld(obstacles=0)
+    stack = NavigationStack(Recorder(image_size=None), fakes.TowardGoal(), PeriodTracker(), global_model=fakes.Truth(),
+                            global_planner=fakes.Grid())
+    world = _episode(stack, steps=4, overhead=world.overhead_map(), privileged=PrivilegedInputs(world.cost_grid()))
+    assert stack.replans == 1 and np.linalg.norm(stack.route.waypoints[-1] - [5.0, 0.0]) < 0.2
+    obs = world._obs(True)
+    for drift, replans in ((0.8, 1), (1.5, 2)):  # 0.8 m: the route still serves; 1.5 m: it ends too far away
+        stack.goals.estimate = lambda: np.array([5.0, drift])
+        for _ in range(3):  # past the next decision
+            obs, _ = world.step(stack.act(obs))
+        assert stack.replans == replans
+    assert np.linalg.norm(stack.route.waypoints[-1] - [5.0, 1.5]) < 0.2
 
 
 def test_a_global_planner_needs_a_global_model():

@@ -8,8 +8,10 @@ frame ids its local planner needs, and hands the tracker its control period.
 
 The stack is called after every observation (one world step); the tracker runs at most once per
 step, so control_hz above 1/step needs a faster loop. The planner replans for each new target,
-when the robot strays more than replan_distance_m from its route, or (while no route exists)
-every NO_ROUTE_RETRY_S.
+when the robot strays more than replan_distance_m from its route, when the target's GNSS
+estimate has moved more than GOAL_DRIFT_M from where the route was planned to (the first fixes
+are the noisiest, and a route to a goal 1.5 m off may end on the far side of a wall from the
+real one), or (while no route exists) every NO_ROUTE_RETRY_S.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from hybridnav.planners.costmap import CostTransform, inflate
 from hybridnav.types import CameraModel, Candidates, Command, GeoReference, Observation, RasterMap, Route
 
 NO_ROUTE_RETRY_S = 2.0  # while the planner finds no route, ask again this often
+GOAL_DRIFT_M = 1.0  # replan once the goal estimate has moved this far from the route's goal (half the 2 m radius)
 
 
 @dataclass(frozen=True)
@@ -143,6 +146,7 @@ class NavigationStack:
         self.command_now = Command(0.0, 0.0)
         self.route: Route | None = None
         self.route_target = -1
+        self.route_goal = np.full(2, np.nan)  # the goal estimate the route was planned to
         self.last_plan_time = -np.inf
         self.replans = 0
         self.decision_count = 0
@@ -199,7 +203,7 @@ class NavigationStack:
         start = time.perf_counter()
         route = self.global_planner.plan(self.cost_map, pose[:2].copy(), goal.copy(), self.config.planning_time_s)
         self.timings.planning_ms.append((time.perf_counter() - start) * 1e3)
-        self.route, self.route_target = route, self.goals.target
+        self.route, self.route_target, self.route_goal = route, self.goals.target, goal.copy()
         self.replans += 1
 
     def _route(self, pose: np.ndarray, goal: np.ndarray, t: float) -> None:
@@ -208,7 +212,8 @@ class NavigationStack:
         elif not self.route.found:  # no route yet: retry now and then, not at every decision
             if t - self.last_plan_time >= NO_ROUTE_RETRY_S:
                 self._plan(pose, goal, t)
-        elif point_to_polyline(pose[:2], self.route.waypoints) > self.config.replan_distance_m:
+        elif (point_to_polyline(pose[:2], self.route.waypoints) > self.config.replan_distance_m
+              or np.linalg.norm(goal - self.route_goal) > GOAL_DRIFT_M):
             self._plan(pose, goal, t)
 
     def _planner_inputs(self, obs: Observation, pose: np.ndarray, goal: np.ndarray, t: float) -> dict[str, Any]:
