@@ -46,7 +46,7 @@ from hybridnav.planners.local_costmap import LocalCostmap
 from hybridnav.types import Candidates, RasterMap
 
 RECORD_DT = 0.25  # s per temporal-distance step (the 4 Hz the learned models are trained at)
-DENSE_STEPS = 50  # collision checks per rollout: 5 cm apart at 1 m/s over 2.5 s
+DENSE_STEPS = 50  # collision checks per rollout: 5 cm apart at 1 m/s over 2.5 s, closer on shorter ones
 
 
 class DWAPlanner(LocalPlanner):
@@ -63,33 +63,36 @@ class DWAPlanner(LocalPlanner):
 
     def __init__(self, horizon: int = 5, sim_time_s: float = 2.5, v_min: float = 0.1, v_max: float = 1.0,
                  omega_max: float = 1.0, v_samples: int = 6, omega_samples: int = 21, accel_v: float = 1.0,
-                 accel_omega: float = 2.0, window_s: float = 0.5, robot_radius_m: float = 0.35,
-                 cost_scaling: float = 3.0, w_obstacle: float = 2.0, w_goal_dist: float = 1.0,
-                 w_goal_align: float = 0.5, costmap_extent_m: float = 4.0,
+                 accel_omega: float = 2.0, window_s: float = 0.5, check_length_m: float = 1.0,
+                 robot_radius_m: float = 0.45, cost_scaling: float = 3.0, w_obstacle: float = 2.0,
+                 w_goal_dist: float = 1.0, w_goal_align: float = 0.5, costmap_extent_m: float = 4.0,
                  costmap_resolution_m: float = 0.1, min_height_m: float = 0.1, max_height_m: float = 1.5,
                  memory_s: float = 60.0) -> None:
         values = {"horizon": horizon, "sim_time_s": sim_time_s, "v_min": v_min, "v_max": v_max,
                   "omega_max": omega_max, "v_samples": v_samples, "omega_samples": omega_samples,
                   "accel_v": accel_v, "accel_omega": accel_omega, "window_s": window_s,
-                  "robot_radius_m": robot_radius_m, "cost_scaling": cost_scaling, "w_obstacle": w_obstacle,
-                  "w_goal_dist": w_goal_dist, "w_goal_align": w_goal_align}
+                  "check_length_m": check_length_m, "robot_radius_m": robot_radius_m, "cost_scaling": cost_scaling,
+                  "w_obstacle": w_obstacle, "w_goal_dist": w_goal_dist, "w_goal_align": w_goal_align}
         ok = {"horizon": horizon >= 1, "sim_time_s": sim_time_s > 0, "v_max": v_max > 0,
               "v_min": 0 < v_min <= v_max, "omega_max": omega_max > 0, "v_samples": v_samples >= 1,
               "omega_samples": omega_samples >= 1, "accel_v": accel_v > 0, "accel_omega": accel_omega > 0,
-              "window_s": window_s >= 0, "robot_radius_m": robot_radius_m >= 0, "cost_scaling": cost_scaling > 0,
-              "w_obstacle": w_obstacle >= 0, "w_goal_dist": w_goal_dist >= 0, "w_goal_align": w_goal_align >= 0}
+              "window_s": window_s >= 0, "check_length_m": check_length_m >= 0, "robot_radius_m": robot_radius_m >= 0,
+              "cost_scaling": cost_scaling > 0, "w_obstacle": w_obstacle >= 0, "w_goal_dist": w_goal_dist >= 0,
+              "w_goal_align": w_goal_align >= 0}
         for key, good in ok.items():
             if not (good and math.isfinite(values[key])):
                 raise HybridnavError(f"local_model 'dwa': key '{key}' = {values[key]!r} is out of range; need "
                                      "0 < v_min <= v_max, positive times, limits and sample counts, weights >= 0")
-        reach = v_max * sim_time_s + robot_radius_m
+        reach = max(v_max * sim_time_s, check_length_m) + robot_radius_m
         if costmap_extent_m < reach:
             raise HybridnavError(f"local_model 'dwa': key 'costmap_extent_m' = {costmap_extent_m} m is shorter than "
-                                 f"a rollout's reach v_max·sim_time_s + robot_radius_m = {reach:g} m; raise it")
+                                 f"a rollout's reach max(v_max·sim_time_s, check_length_m) + robot_radius_m = {reach:g} m;"
+                                 " raise it")
         self.horizon, self.sim_time = horizon, sim_time_s
         self.v_min, self.v_max, self.omega_max = v_min, v_max, omega_max
         self.v_samples, self.omega_samples = v_samples, omega_samples
         self.accel_v, self.accel_omega, self.window_s = accel_v, accel_omega, window_s
+        self.check_length = check_length_m
         self.radius, self.cost_scaling = robot_radius_m, cost_scaling
         self.w_obstacle, self.w_goal_dist, self.w_goal_align = w_obstacle, w_goal_dist, w_goal_align
         try:
@@ -112,29 +115,29 @@ class DWAPlanner(LocalPlanner):
         return np.linspace(v_lo, v_hi, self.v_samples), np.linspace(w_lo, w_hi, self.omega_samples)
 
     @staticmethod
-    def arcs(v: np.ndarray, omega: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Poses (N, T, 3) x, y, θ in the robot frame after driving (v, ω) (N,) for times t (T,)."""
-        v, w = v[:, None], omega[:, None]
-        theta = w * t[None, :]
-        straight = np.abs(w) < 1e-9
-        safe = np.where(straight, 1.0, w)
-        x = np.where(straight, v * t, v * np.sin(theta) / safe)
-        y = np.where(straight, 0.0, v * (1.0 - np.cos(theta)) / safe)
+    def arcs(v: np.ndarray, omega: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Poses (N, T, 3) x, y, θ in the robot frame on the arcs of (v, ω) (N,) at arc lengths s (N, T)."""
+        kappa = (omega / v)[:, None]
+        theta = kappa * s
+        straight = np.abs(kappa) < 1e-9
+        safe = np.where(straight, 1.0, kappa)
+        x = np.where(straight, s, np.sin(theta) / safe)
+        y = np.where(straight, 0.0, (1.0 - np.cos(theta)) / safe)
         return np.stack([x, y, theta], axis=-1)
 
     # ------------------------------------------------------------------ critics
-    def score(self, poses: np.ndarray, clearance: RasterMap, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(admissible (N,), cost (N,) in seconds to the goal) of dense rollouts (N, T, 3)."""
-        c = clearance.sample(poses[..., :2], outside=np.inf)  # metres to the nearest mark; off the grid: none seen
-        c_min = c[:, 1:].min(axis=1)  # the start pose is where the robot already is
-        admissible = c_min > self.radius
+    def score(self, checked: np.ndarray, end: np.ndarray, clearance: RasterMap,
+              goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(smallest clearance (N,) in metres, cost (N,) in seconds to the goal) of rollouts checked at
+        dense poses (N, T, 3) and ending at poses (N, 3)."""
+        c = clearance.sample(checked[:, 1:, :2], outside=np.inf)  # off the grid: nothing seen; the start is
+        c_min = c.min(axis=1)                                      # where the robot already is
         obstacle = np.exp(-self.cost_scaling * np.maximum(c_min - self.radius, 0.0))
-        end = poses[:, -1]
         to_goal = goal[None, :] - end[:, :2]
         heading_error = np.abs(wrap_angle(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - end[:, 2]))
         cost = (self.sim_time + self.w_goal_dist * np.linalg.norm(to_goal, axis=1) / self.v_max
                 + self.w_goal_align * heading_error / self.omega_max + self.w_obstacle * obstacle)
-        return admissible, cost
+        return c_min, cost
 
     @staticmethod
     def per_sector(order: np.ndarray, sector: np.ndarray) -> np.ndarray:
@@ -156,16 +159,17 @@ class DWAPlanner(LocalPlanner):
         vs, ws = self.window(scene.velocity)
         v, w = (g.ravel() for g in np.meshgrid(vs, ws, indexing="ij"))
         sector = np.tile(np.arange(len(ws)) * num_candidates // len(ws), len(vs))  # K sectors of ω
-        t = np.linspace(0.0, self.sim_time, DENSE_STEPS + 1)
-        poses = self.arcs(v, w, t)
-        admissible, cost = self.score(poses, clearance, target)
+        length = v * self.sim_time  # what each rollout drives in sim_time
+        reach = np.maximum(length, self.check_length)  # what a tracker may drive of its path, and on
+        checked = self.arcs(v, w, reach[:, None] * np.linspace(0.0, 1.0, DENSE_STEPS + 1)[None])
+        poses = self.arcs(v, w, length[:, None] * (np.arange(1, self.horizon + 1) / self.horizon)[None])
+        c_min, cost = self.score(checked, poses[:, -1], clearance, target)
+        admissible = c_min > self.radius
         if admissible.any():
             order = np.flatnonzero(admissible)[np.argsort(cost[admissible], kind="stable")]
         else:  # boxed in: the rollouts that keep the most clearance, cheapest first among equals
-            c_min = clearance.sample(poses[:, 1:, :2], outside=np.inf).min(axis=1)
             order = np.lexsort((cost, -c_min))
         chosen = self.per_sector(order, sector)
-        at = np.round(np.arange(1, self.horizon + 1) * DENSE_STEPS / self.horizon).astype(np.int64)
-        sel = poses[chosen][:, at]
+        sel = poses[chosen]
         waypoints = np.stack([sel[..., 0], sel[..., 1], np.cos(sel[..., 2]), np.sin(sel[..., 2])], axis=-1)
         return Candidates(waypoints, cost[chosen] / RECORD_DT, np.repeat(target[None], len(chosen), axis=0))
