@@ -3,10 +3,8 @@
 Fox, Burgard & Thrun, "The Dynamic Window Approach to Collision Avoidance" (IEEE RAM 4(1), 1997):
 sample velocity pairs (v, ω) that the base can reach from its measured velocity within `window_s`
 (the dynamic window), roll each out as a circular arc for `sim_time_s`, drop the ones that hit
-an obstacle, and score the rest. Each rollout is checked over its whole length, so every
-admissible one can also brake to a stop before any obstacle (Fox's admissibility: v·sim_time ≥
-v²/(2·accel_v) for the defaults). The scores follow the critics of Nav2's DWB controller, in
-this planner's own units of seconds:
+an obstacle, and score the rest. The scores follow the critics of Nav2's DWB controller, in this
+planner's own units of seconds:
 
 - obstacle (DWB's BaseObstacle / ObstacleFootprint): a rollout whose centre comes within
   `robot_radius_m` of an obstacle mark is rejected; otherwise it pays w_obstacle·exp(−k·(c − r)),
@@ -19,16 +17,26 @@ this planner's own units of seconds:
 Their sum plus the rollout's own duration estimates the time to the goal, so Candidates.distance
 is that estimate in the 4 Hz steps of the learned models' temporal distance: the fusion selector's
 (1 − k)·distance term ranks DWA's rollouts as DWA does. DWB's Oscillation critic is not needed:
-the dynamic window already bounds how far ω can flip between two decisions.
+the dynamic window already bounds how fast ω can change (accel_omega·window_s per decision).
+
+Three choices come from closed-loop failures of the ceiling agent (docs/classical.md):
+
+- A tracker follows the chosen path's geometry at its own speed, not the rollout's: a 0.25 m
+  rollout of v = 0.1 m/s is driven in a fraction of a second and the robot arrives facing whatever
+  lay beyond it. So every arc is collision-checked over at least `check_length_m` (more than the
+  tracker's stopping distance plus one decision's travel), which also makes Fox's admissibility
+  (the base can brake before any obstacle) hold at the tracker's speed. A tight arc checked that far
+  loops near its start, so turning on the spot stays admissible where driving on is not.
+- The default `robot_radius_m` (0.45 m) is the simulated base's circumscribed radius (0.35 m) plus
+  0.1 m for the 0.1 m grid and for how far the tracker strays from the path.
+- It returns, cheapest first, the cheapest admissible rollout in each of K equal sectors of the
+  sampled turning rates. The critics know the GNSS goal, not the global route (the selector holds
+  that, as PathAlign/PathDist would), so K goal-greedy copies of one arc would leave a corridor
+  selector nothing to follow when the route turns away from the goal to go around a wall. When none
+  is admissible (the robot is boxed in) it offers, per sector, the rollout keeping most clearance.
 
 What it plans from reaches it through the observation (LocalScene: depth, camera, goal from GNSS,
-odometry pose and measured velocity), never through the world. It returns, cheapest first, the
-cheapest admissible rollout in each of K equal sectors of the sampled turning rates. The critics
-know the GNSS goal, not the global route (the selector holds that, as PathAlign/PathDist would),
-so K goal-greedy copies of one arc would leave a corridor selector nothing to follow when the route
-turns away from the goal to go around a wall: one rollout per sector keeps every way the window
-allows on offer. When none is admissible (the robot is boxed in) it offers, per sector, the rollout
-that keeps the most clearance.
+odometry pose and measured velocity), never through the world.
 """
 
 from __future__ import annotations
