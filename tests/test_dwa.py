@@ -70,6 +70,26 @@ def test_an_obstacle_in_front_is_avoided_by_every_candidate():
     assert clearance_along(straight, post) < 0.0  # without the post the best rollouts drive through it
 
 
+def continued_clearance(candidates, post, length: float = 1.0) -> float:
+    """Smallest clearance to a post of the candidates' arcs continued to `length` metres."""
+    wp = candidates.waypoints
+    steps = np.diff(np.concatenate([np.zeros_like(wp[:, :1, :2]), wp[..., :2]], axis=1), axis=1)
+    s_end = np.linalg.norm(steps, axis=-1).sum(axis=1)  # chords of 5 short arc pieces: the arc length
+    kappa = np.arctan2(wp[:, -1, 3], wp[:, -1, 2]) / s_end
+    s = np.linspace(0, 1, 50)[None] * np.maximum(s_end, length)[:, None]
+    poses = DWAPlanner.arcs(np.ones(len(wp)), kappa, s)
+    return float((np.hypot(poses[..., 0] - post[0], poses[..., 1] - post[1]) - post[2]).min())
+
+
+def test_slow_rollouts_are_checked_beyond_their_end_because_the_tracker_drives_them_faster():
+    post = (1.5, 0.0, 0.3)  # a slow straight rollout (0.25 m) ends well short of it; 1 m on, it would hit
+    one_decision = scene((0, 0, 0), (6.0, 0.0), [post], velocity=np.array([0.1, 0.0]))
+    short = DWAPlanner(check_length_m=0.0).propose(None, None, None, 8, scene=one_decision)
+    checked = DWAPlanner().propose(None, None, None, 8, scene=one_decision)
+    assert continued_clearance(short, post) <= 0.2 + 1e-9  # it drives 1 m straight: 1.5 − 1.0 − 0.3
+    assert continued_clearance(checked, post) > DWAPlanner().radius - 0.1
+
+
 def test_on_a_clear_road_the_best_candidate_heads_for_the_goal():
     for goal in ((5.0, 0.0), (3.0, 3.0), (3.0, -3.0)):
         cands = DWAPlanner().propose(None, None, None, 8, scene=scene((0, 0, 0), goal, []))
