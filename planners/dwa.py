@@ -1,0 +1,183 @@
+"""`dwa`: a dynamic-window local planner on a depth-camera costmap, the classical row every learned model meets.
+
+Fox, Burgard & Thrun, "The Dynamic Window Approach to Collision Avoidance" (IEEE RAM 4(1), 1997):
+sample velocity pairs (v, ω) that the base can reach from its measured velocity within `window_s`
+(the dynamic window), roll each out as a circular arc for `sim_time_s`, drop the ones that hit
+an obstacle, and score the rest. The scores follow the critics of Nav2's DWB controller, in this
+planner's own units of seconds:
+
+- obstacle (DWB's BaseObstacle / ObstacleFootprint): a rollout whose centre comes within
+  `robot_radius_m` of an obstacle mark is rejected; otherwise it pays w_obstacle·exp(−k·(c − r)),
+  c its smallest clearance, the decay of Nav2's inflation layer (hybridnav.planners.costmap.inflate);
+- goal distance and progress (DWB's GoalDist; PathDist needs a route, which the corridor selector
+  brings): w_goal_dist·|goal − end| / v_max, the time still to drive after the rollout;
+- goal alignment (DWB's GoalAlign; PathAlign likewise): w_goal_align·|heading error at the end| / ω_max,
+  the time still to turn.
+
+Their sum plus the rollout's own duration estimates the time to the goal, so Candidates.distance
+is that estimate in the 4 Hz steps of the learned models' temporal distance: the fusion selector's
+(1 − k)·distance term ranks DWA's rollouts as DWA does. DWB's Oscillation critic is not needed:
+the dynamic window already bounds how fast ω can change (accel_omega·window_s per decision).
+
+Three choices come from closed-loop failures of the ceiling agent (docs/classical.md):
+
+- A tracker follows the chosen path's geometry at its own speed, not the rollout's: a 0.25 m
+  rollout of v = 0.1 m/s is driven in a fraction of a second and the robot arrives facing whatever
+  lay beyond it. So every arc is collision-checked over at least `check_length_m` (more than the
+  tracker's stopping distance plus one decision's travel), which also makes Fox's admissibility
+  (the base can brake before any obstacle) hold at the tracker's speed. A tight arc checked that far
+  loops near its start, so turning on the spot stays admissible where driving on is not.
+- The default `robot_radius_m` (0.45 m) is the simulated base's circumscribed radius (0.35 m) plus
+  0.1 m for the 0.1 m grid and for how far the tracker strays from the path.
+- It returns, cheapest first, the cheapest admissible rollout in each of K equal sectors of the
+  sampled turning rates. The critics know the GNSS goal, not the global route (the selector holds
+  that, as PathAlign/PathDist would), so K goal-greedy copies of one arc would leave a corridor
+  selector nothing to follow when the route turns away from the goal to go around a wall. When none
+  is admissible (the robot is boxed in) it offers, per sector, the rollout keeping most clearance.
+
+What it plans from reaches it through the observation (LocalScene: depth, camera, goal from GNSS,
+odometry pose and measured velocity), never through the world.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Hashable, Sequence
+from typing import Any
+
+import numpy as np
+
+from hybridnav.errors import HybridnavError
+from hybridnav.geometry import wrap_angle
+from hybridnav.interfaces import LocalPlanner, LocalScene
+from hybridnav.planners.local_costmap import LocalCostmap
+from hybridnav.types import Candidates, RasterMap
+
+RECORD_DT = 0.25  # s per temporal-distance step (the 4 Hz the learned models are trained at)
+DENSE_STEPS = 50  # collision checks per rollout: 5 cm apart at 1 m/s over 2.5 s, closer on shorter ones
+
+
+class DWAPlanner(LocalPlanner):
+    """Dynamic-window arcs on a depth-camera costmap, scored like Nav2's DWB critics; no training.
+
+    Keys: the rollouts (`horizon` waypoints over `sim_time_s`, `v_samples` × `omega_samples` in
+    [v_min, v_max] × [−omega_max, omega_max], narrowed by `window_s` of `accel_v`, `accel_omega`), the
+    critics' weights (seconds), the footprint (`robot_radius_m`, `cost_scaling` of the inflation decay)
+    and the local costmap (`costmap_*`, the obstacle height band, `memory_s`).
+    """
+
+    context_size = 0  # no past frames
+    image_size = None  # and no images: it plans from the scene's depth, so the stack skips image work
+
+    def __init__(self, horizon: int = 5, sim_time_s: float = 2.5, v_min: float = 0.1, v_max: float = 1.0,
+                 omega_max: float = 1.0, v_samples: int = 6, omega_samples: int = 21, accel_v: float = 1.0,
+                 accel_omega: float = 2.0, window_s: float = 0.5, check_length_m: float = 1.0,
+                 robot_radius_m: float = 0.45, cost_scaling: float = 3.0, w_obstacle: float = 2.0,
+                 w_goal_dist: float = 1.0, w_goal_align: float = 0.5, costmap_extent_m: float = 4.0,
+                 costmap_resolution_m: float = 0.1, min_height_m: float = 0.1, max_height_m: float = 1.5,
+                 memory_s: float = 60.0) -> None:
+        values = {"horizon": horizon, "sim_time_s": sim_time_s, "v_min": v_min, "v_max": v_max,
+                  "omega_max": omega_max, "v_samples": v_samples, "omega_samples": omega_samples,
+                  "accel_v": accel_v, "accel_omega": accel_omega, "window_s": window_s,
+                  "check_length_m": check_length_m, "robot_radius_m": robot_radius_m, "cost_scaling": cost_scaling,
+                  "w_obstacle": w_obstacle, "w_goal_dist": w_goal_dist, "w_goal_align": w_goal_align}
+        ok = {"horizon": horizon >= 1, "sim_time_s": sim_time_s > 0, "v_max": v_max > 0,
+              "v_min": 0 < v_min <= v_max, "omega_max": omega_max > 0, "v_samples": v_samples >= 1,
+              "omega_samples": omega_samples >= 1, "accel_v": accel_v > 0, "accel_omega": accel_omega > 0,
+              "window_s": window_s >= 0, "check_length_m": check_length_m >= 0, "robot_radius_m": robot_radius_m >= 0,
+              "cost_scaling": cost_scaling > 0, "w_obstacle": w_obstacle >= 0, "w_goal_dist": w_goal_dist >= 0,
+              "w_goal_align": w_goal_align >= 0}
+        for key, good in ok.items():
+            if not (good and math.isfinite(values[key])):
+                raise HybridnavError(f"local_model 'dwa': key '{key}' = {values[key]!r} is out of range; need "
+                                     "0 < v_min <= v_max, positive times, limits and sample counts, weights >= 0")
+        reach = max(v_max * sim_time_s, check_length_m) + robot_radius_m
+        if costmap_extent_m < reach:
+            raise HybridnavError(f"local_model 'dwa': key 'costmap_extent_m' = {costmap_extent_m} m is shorter than "
+                                 f"a rollout's reach max(v_max·sim_time_s, check_length_m) + robot_radius_m = {reach:g} m;"
+                                 " raise it")
+        self.horizon, self.sim_time = horizon, sim_time_s
+        self.v_min, self.v_max, self.omega_max = v_min, v_max, omega_max
+        self.v_samples, self.omega_samples = v_samples, omega_samples
+        self.accel_v, self.accel_omega, self.window_s = accel_v, accel_omega, window_s
+        self.check_length = check_length_m
+        self.radius, self.cost_scaling = robot_radius_m, cost_scaling
+        self.w_obstacle, self.w_goal_dist, self.w_goal_align = w_obstacle, w_goal_dist, w_goal_align
+        try:
+            self.costmap = LocalCostmap(costmap_extent_m, costmap_resolution_m, min_height_m, max_height_m, memory_s)
+        except HybridnavError as exc:
+            raise HybridnavError(f"local_model 'dwa': {exc}") from exc
+
+    # ------------------------------------------------------------------ sampling and rollouts
+    def window(self, velocity: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The sampled v (Vs,) and ω (Ws,): the velocity box, narrowed to what the base reaches from its
+        measured velocity within window_s (window_s = 0 or no measurement: the whole box)."""
+        v_lo, v_hi, w_lo, w_hi = self.v_min, self.v_max, -self.omega_max, self.omega_max
+        if velocity is not None and self.window_s > 0:
+            v0, w0 = (float(x) for x in np.asarray(velocity, dtype=np.float64).reshape(2))
+            if math.isfinite(v0) and math.isfinite(w0):
+                v0, w0 = min(max(v0, v_lo), v_hi), min(max(w0, w_lo), w_hi)
+                dv, dw = self.accel_v * self.window_s, self.accel_omega * self.window_s
+                v_lo, v_hi = max(v_lo, v0 - dv), min(v_hi, v0 + dv)
+                w_lo, w_hi = max(w_lo, w0 - dw), min(w_hi, w0 + dw)
+        return np.linspace(v_lo, v_hi, self.v_samples), np.linspace(w_lo, w_hi, self.omega_samples)
+
+    @staticmethod
+    def arcs(v: np.ndarray, omega: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Poses (N, T, 3) x, y, θ in the robot frame on the arcs of (v, ω) (N,) at arc lengths s (N, T)."""
+        kappa = (omega / v)[:, None]
+        theta = kappa * s
+        straight = np.abs(kappa) < 1e-9
+        safe = np.where(straight, 1.0, kappa)
+        x = np.where(straight, s, np.sin(theta) / safe)
+        y = np.where(straight, 0.0, (1.0 - np.cos(theta)) / safe)
+        return np.stack([x, y, theta], axis=-1)
+
+    # ------------------------------------------------------------------ critics
+    def score(self, checked: np.ndarray, end: np.ndarray, clearance: RasterMap,
+              goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(smallest clearance (N,) in metres, cost (N,) in seconds to the goal) of rollouts checked at
+        dense poses (N, T, 3) and ending at poses (N, 3)."""
+        c = clearance.sample(checked[:, 1:, :2], outside=np.inf)  # off the grid: nothing seen; the start is
+        c_min = c.min(axis=1)                                      # where the robot already is
+        obstacle = np.exp(-self.cost_scaling * np.maximum(c_min - self.radius, 0.0))
+        to_goal = goal[None, :] - end[:, :2]
+        heading_error = np.abs(wrap_angle(np.arctan2(to_goal[:, 1], to_goal[:, 0]) - end[:, 2]))
+        cost = (self.sim_time + self.w_goal_dist * np.linalg.norm(to_goal, axis=1) / self.v_max
+                + self.w_goal_align * heading_error / self.omega_max + self.w_obstacle * obstacle)
+        return c_min, cost
+
+    @staticmethod
+    def per_sector(order: np.ndarray, sector: np.ndarray) -> np.ndarray:
+        """The first sample of `order` (best first) in each sector, still best first."""
+        _, first = np.unique(sector[order], return_index=True)
+        return order[np.sort(first)]
+
+    # ------------------------------------------------------------------ LocalPlanner
+    def propose(self, context: Any, current: Any, goal: Any | None, num_candidates: int, *,
+                frame_ids: Sequence[Hashable] | None = None, goal_id: Hashable | None = None,
+                scene: LocalScene | None = None) -> Candidates:
+        if num_candidates < 1:
+            raise HybridnavError(f"local_model 'dwa': num_candidates must be >= 1, got {num_candidates}")
+        if scene is None or scene.depth is None:
+            raise HybridnavError("local_model 'dwa' plans from a depth image: pass scene=LocalScene(..., depth=...) "
+                                 "with the observation's depth (a world that renders depth, such as mujoco-outdoor)")
+        target = np.asarray(scene.goal, dtype=np.float64).reshape(2)
+        clearance = self.costmap.update(scene.depth, scene.camera, scene.pose, scene.time)
+        vs, ws = self.window(scene.velocity)
+        v, w = (g.ravel() for g in np.meshgrid(vs, ws, indexing="ij"))
+        sector = np.tile(np.arange(len(ws)) * num_candidates // len(ws), len(vs))  # K sectors of ω
+        length = v * self.sim_time  # what each rollout drives in sim_time
+        reach = np.maximum(length, self.check_length)  # what a tracker may drive of its path, and on
+        checked = self.arcs(v, w, reach[:, None] * np.linspace(0.0, 1.0, DENSE_STEPS + 1)[None])
+        poses = self.arcs(v, w, length[:, None] * (np.arange(1, self.horizon + 1) / self.horizon)[None])
+        c_min, cost = self.score(checked, poses[:, -1], clearance, target)
+        admissible = c_min > self.radius
+        if admissible.any():
+            order = np.flatnonzero(admissible)[np.argsort(cost[admissible], kind="stable")]
+        else:  # boxed in: the rollouts that keep the most clearance, cheapest first among equals
+            order = np.lexsort((cost, -c_min))
+        chosen = self.per_sector(order, sector)
+        sel = poses[chosen]
+        waypoints = np.stack([sel[..., 0], sel[..., 1], np.cos(sel[..., 2]), np.sin(sel[..., 2])], axis=-1)
+        return Candidates(waypoints, cost[chosen] / RECORD_DT, np.repeat(target[None], len(chosen), axis=0))
