@@ -19,7 +19,7 @@ is that estimate in the 4 Hz steps of the learned models' temporal distance: the
 (1 − k)·distance term ranks DWA's rollouts as DWA does. DWB's Oscillation critic is not needed:
 the dynamic window already bounds how fast ω can change (accel_omega·window_s per decision).
 
-Three choices come from closed-loop failures of the ceiling agent (docs/classical.md):
+Four choices come from closed-loop failures (docs/classical.md):
 
 - A tracker follows the chosen path's geometry at its own speed, not the rollout's: a 0.25 m
   rollout of v = 0.1 m/s is driven in a fraction of a second and the robot arrives facing whatever
@@ -33,7 +33,9 @@ Three choices come from closed-loop failures of the ceiling agent (docs/classica
   sampled turning rates. The critics know the GNSS goal, not the global route (the selector holds
   that, as PathAlign/PathDist would), so K goal-greedy copies of one arc would leave a corridor
   selector nothing to follow when the route turns away from the goal to go around a wall. When none
-  is admissible (the robot is boxed in) it offers, per sector, the rollout keeping most clearance.
+  is admissible (boxed in, or already closer than robot_radius_m to something) it offers only the
+  rollout that keeps the most clearance: offered one per sector, a corridor selector picked whichever
+  lay nearest its route and drove the robot into a wall.
 
 What it plans from reaches it through the observation (LocalScene: depth, camera, goal from GNSS,
 odometry pose and measured velocity), never through the world.
@@ -174,10 +176,9 @@ class DWAPlanner(LocalPlanner):
         c_min, cost = self.score(checked, poses[:, -1], clearance, target)
         admissible = c_min > self.radius
         if admissible.any():
-            order = np.flatnonzero(admissible)[np.argsort(cost[admissible], kind="stable")]
-        else:  # boxed in: the rollouts that keep the most clearance, cheapest first among equals
-            order = np.lexsort((cost, -c_min))
-        chosen = self.per_sector(order, sector)
+            chosen = self.per_sector(np.flatnonzero(admissible)[np.argsort(cost[admissible], kind="stable")], sector)
+        else:  # boxed in: only the rollout that keeps the most clearance, so no selector can pick a worse one
+            chosen = np.lexsort((cost, -c_min))[:1]
         sel = poses[chosen]
         waypoints = np.stack([sel[..., 0], sel[..., 1], np.cos(sel[..., 2]), np.sin(sel[..., 2])], axis=-1)
         return Candidates(waypoints, cost[chosen] / RECORD_DT, np.repeat(target[None], len(chosen), axis=0))

@@ -133,10 +133,11 @@ def test_the_dynamic_window_narrows_the_samples_around_the_measured_velocity():
     assert (v.min(), v.max(), w.min(), w.max()) == pytest.approx((0.1, 1.0, -1.0, 1.0))
 
 
-def test_boxed_in_it_still_answers_with_the_rollouts_that_keep_most_clearance():
+def test_boxed_in_it_offers_only_the_rollout_that_keeps_most_clearance():
     posts = [(0.8 * np.cos(a), 0.8 * np.sin(a), 0.2) for a in np.linspace(-1.2, 1.2, 7)]
-    cands = DWAPlanner().propose(None, None, None, 4, scene=scene((0, 0, 0), (5.0, 0.0), posts))
-    assert 1 <= len(cands) <= 4 and np.isfinite(cands.waypoints).all() and np.isfinite(cands.distance).all()
+    cands = DWAPlanner().propose(None, None, None, 8, scene=scene((0, 0, 0), (5.0, 0.0), posts))
+    assert len(cands) == 1 and np.isfinite(cands.waypoints).all() and np.isfinite(cands.distance).all()
+    assert np.linalg.norm(cands.waypoints[0, :, :2], axis=1).max() < 0.3  # it turns on the spot, not drive on
 
 
 @pytest.mark.parametrize("params, key", [
