@@ -1,20 +1,24 @@
 """LBPM deployment step (context 5 + current + goal, K = 8) against GNM's step, same process.
 
-Three LBPM figures:
-- cold: the feature cache is cleared before each step, so all 7 frames go through the trunk
-  (what a per-sample encoder without a cache, or the first step of an episode, costs);
+LBPM figures, each in the runtime the navigation stack picks by default (`local_runtime = "auto"`, which is
+onnxruntime for LBPM on a CPU) and in eager torch:
+- cold: the feature cache is cleared before each step, so all 6 observation frames go through the trunk
+  (the first step of an episode; the stacked goal encoder reads the goal's pixels, nothing to encode);
 - cached: a sliding window as on the robot (each step brings one new current frame, the oldest
   context frame leaves, the goal stays), frames keyed by their timestamp ids;
 - cached, pixel digest: the same, but without ids, so frames are keyed by hashing their pixels.
-GNM (hybridnav.baselines.gnm:GNM) is timed on the same frames when it is importable.
+GNM (hybridnav.baselines.gnm:GNM) is timed on the same frames, as it runs in the stack (eager torch), and,
+for comparison only, with its forward exported to onnxruntime too.
 
-    .venv/bin/python benchmarks/bench_inference.py [--steps 30] [--threads 2]
+    .venv/bin/python benchmarks/bench_inference.py [--steps 30] [--threads 1] [--checkpoint runs/cpu/lbpm --gnm-checkpoint runs/cpu/gnm]
 
-bf16 rows run as the stack's `local_precision = "bf16"` does (autocast, channels_last weights), and the
-script prints how far their candidates are from fp32's on the same steps.
+The default is one thread, what each closed-loop worker runs (workers are the parallelism). bf16 rows run as
+the stack's `local_precision = "bf16"` does (torch autocast, channels_last weights). The script prints how
+far the onnxruntime and bf16 candidates are from eager fp32's on the same steps.
 
 On a CPU shared with other jobs, set OMP_WAIT_POLICY=PASSIVE: spinning OpenMP workers that lose
-their core stall every parallel region, and 2-thread timings then come out 10-30x too slow.
+their core stall every parallel region. With PASSIVE, though, every parallel region of a batch-1 step
+wakes a sleeping thread, so at --threads 2 each step is 2-3x slower than at 1 (GNM: 62 ms against 21 ms).
 """
 
 from __future__ import annotations
@@ -28,7 +32,11 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from hybridnav.models.export import ExportedGraph
 from hybridnav.models.lbpm import LBPM
+from hybridnav.nav.config import StackConfig
+from hybridnav.nav.stack import decision_runtime
+from hybridnav.train.checkpoint import load_model
 
 
 def median_ms(step: Callable[[int], object], steps: int, warmup: int = 3) -> float:
@@ -42,17 +50,28 @@ def median_ms(step: Callable[[int], object], steps: int, warmup: int = 3) -> flo
     return statistics.median(times) * 1e3
 
 
+def largest_gaps(reference: list, other: list) -> tuple[float, float]:
+    """(end-point gap in metres, temporal-distance gap in steps) between two runs of the same steps."""
+    end = max(float(np.abs(a.waypoints[:, -1, :2] - b.waypoints[:, -1, :2]).max()) for a, b in zip(reference, other))
+    return end, max(float(np.abs(a.distance - b.distance).max()) for a, b in zip(reference, other))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=30)
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--candidates", type=int, default=8)
+    parser.add_argument("--checkpoint", help="an LBPM checkpoint directory to time instead of the default-size "
+                        "model at random init (whose features are too small for the runtimes' gaps to show)")
+    parser.add_argument("--gnm-checkpoint", help="a GNM checkpoint directory to time instead of the default size")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads, load average {os.getloadavg()[0]:.1f} "
           "(other jobs on the CPU inflate absolute times)")
     torch.manual_seed(0)
-    model = LBPM().eval()
+    model = load_model(args.checkpoint).eval() if args.checkpoint else LBPM().eval()
+    if not isinstance(model, LBPM):
+        raise SystemExit(f"{args.checkpoint}: holds {type(model).__name__}, not an LBPM checkpoint")
     p, k = model.context_size, args.candidates
     stream = torch.rand(p + 1 + args.steps + 8, 3, model.image_height, model.image_width)
     goal = torch.rand(3, model.image_height, model.image_width)
@@ -73,29 +92,42 @@ def main() -> None:
         context, current, _ = window(i)
         return model.propose(context, current, goal, k, seed=i)
 
-    rows = [("LBPM cold (7 frames encoded)", median_ms(cold, args.steps))]
+    def fresh_cached(i: int) -> object:
+        if i == 0:
+            model.clear_cache()
+        return cached(i)
+
+    rows = []
+    start = time.perf_counter()
+    model.set_runtime(decision_runtime(StackConfig(), model))
+    export_s = time.perf_counter() - start
+    runtime = model.runtime
+    rows.append((f"LBPM cold ({p + 1} frames encoded)", median_ms(cold, args.steps)))
     model.clear_cache()
     rows.append(("LBPM cached (1 new frame, ids)", median_ms(cached, args.steps)))
     model.clear_cache()
     rows.append(("LBPM cached (1 new frame, pixel digest)", median_ms(digest, args.steps)))
-    reference = [cached(i) for i in range(4)]  # fp32 candidates, to compare bf16's against
-    # bf16 as the stack runs it (local_precision = "bf16"): autocast, weights in channels_last
+    deployed = [fresh_cached(i) for i in range(4)]
+    model.set_runtime("torch")
+    rows.append(("LBPM cold, torch eager", median_ms(cold, args.steps)))
+    model.clear_cache()
+    rows.append(("LBPM cached, torch eager (ids)", median_ms(cached, args.steps)))
+    reference = [fresh_cached(i) for i in range(4)]  # eager fp32: what the other settings are compared with
+    # bf16 as the stack runs it (local_precision = "bf16"): autocast, weights in channels_last, torch runtime
     model.to(memory_format=torch.channels_last)
     with torch.autocast("cpu", dtype=torch.bfloat16):
         model.clear_cache()
-        rows.append(("LBPM cached, bf16 (ids)", median_ms(cached, args.steps)))
-        rows.append(("LBPM cold, bf16", median_ms(cold, args.steps)))
-        model.clear_cache()
-        low = [cached(i) for i in range(4)]
-    end_error = max(float(np.abs(a.waypoints[:, -1, :2] - b.waypoints[:, -1, :2]).max()) for a, b in zip(reference, low))
-    distance_error = max(float(np.abs(a.distance - b.distance).max()) for a, b in zip(reference, low))
+        rows.append(("LBPM cached, bf16 torch (ids)", median_ms(cached, args.steps)))
+        rows.append(("LBPM cold, bf16 torch", median_ms(cold, args.steps)))
+        low = [fresh_cached(i) for i in range(4)]
     try:
         from hybridnav.baselines.gnm import GNM
     except ImportError as exc:
         print(f"GNM not importable ({exc}); LBPM figures only")
         gnm_ms = None
     else:
-        gnm = GNM(context_size=p).eval()
+        gnm = (load_model(args.gnm_checkpoint) if args.gnm_checkpoint else
+               GNM(context_size=p, image_width=model.image_width, image_height=model.image_height)).eval()
 
         def gnm_step(i: int) -> object:
             context, current, _ = window(i)
@@ -103,13 +135,25 @@ def main() -> None:
 
         gnm_ms = median_ms(gnm_step, args.steps)
         rows.append(("GNM step (stacked frames, 1 candidate)", gnm_ms))
+        if runtime == "onnxruntime":
+            graph = ExportedGraph(gnm, (stream[None, :p + 1].flatten(1, 2), goal[None]), "gnm")
+
+            def gnm_exported(i: int) -> object:
+                return graph(stream[None, i:i + p + 1].flatten(1, 2), goal[None])
+
+            rows.append(("GNM forward, exported to onnxruntime (comparison)", median_ms(gnm_exported, args.steps)))
     ref = rows[0][1]
-    print(f"LBPM default size ({sum(q.numel() for q in model.parameters()) / 1e6:.2f} M params), context {p}, "
-          f"K={k}, {args.threads} threads, median of {args.steps} steps")
+    size = f"{args.checkpoint}, trained" if args.checkpoint else "default size, random init"
+    print(f"LBPM {size} ({sum(q.numel() for q in model.parameters()) / 1e6:.2f} M params, "
+          f"{model.image_width}x{model.image_height}), context {p}, "
+          f"K={k}, {args.threads} threads, median of {args.steps} steps; the stack's default runtime for it is "
+          f"{runtime} (export took {export_s:.1f} s)")
     for name, ms in rows:
-        print(f"  {name:42s} {ms:8.2f} ms   {ref / ms:5.2f}x faster than LBPM cold")
-    print(f"bf16 against fp32 on the same steps: end points within {end_error * 100:.2f} cm, temporal distance within "
-          f"{distance_error:.3f} steps")
+        print(f"  {name:50s} {ms:8.2f} ms   {ref / ms:5.2f}x faster than LBPM cold")
+    for name, other in ((runtime, deployed), ("bf16", low)):
+        end, distance = largest_gaps(reference, other)
+        print(f"{name} against eager fp32 on the same steps: end points within {end * 100:.5f} cm, temporal distance "
+              f"within {distance:.5f} steps")
     if gnm_ms:
         for name, ms in rows:
             if name.startswith("LBPM cached") and "digest" not in name:

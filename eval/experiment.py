@@ -51,6 +51,8 @@ from typing import Any
 from hybridnav.config import ComponentSpec, check_finite, load_toml, parse_component, resolve_path
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.inputs import checkpoint_input, component_inputs, identity
+from hybridnav.interfaces import ExportablePlanner
+from hybridnav.models.export import onnxruntime_available
 from hybridnav.nav.config import STACK_KEYS, StackConfig
 from hybridnav.nav.stack import check_components
 from hybridnav.registry import get
@@ -362,6 +364,15 @@ def _agent(table: Any, where: str, base: Path) -> AgentSpec:
     rest = {k: v for k, v in table.items() if k not in COMPONENT_KEYS and k not in STACK_KEYS}
     try:
         stack = StackConfig(**{k: v for k, v in table.items() if k in STACK_KEYS})
+        if stack.local_runtime == "onnxruntime":  # refused here, not in every worker an hour in
+            name = specs["local_model"].name
+            local_class = get("local_model", name)
+            if not (isinstance(local_class, type) and issubclass(local_class, ExportablePlanner)):
+                raise HybridnavError(f"key 'local_runtime' is \"onnxruntime\" but local_model '{name}' cannot export "
+                                     "its decision step; set it to \"auto\" or \"torch\"")
+            if not onnxruntime_available():
+                raise HybridnavError("key 'local_runtime' is \"onnxruntime\" but the packages onnx and onnxruntime "
+                                     "are not installed; pip install onnx onnxruntime, or set it to \"auto\"")
         return AgentSpec(checkpoint=checkpoint, stack=stack, **specs, **rest)
     except HybridnavError as exc:
         raise HybridnavError(f"{where}: {exc}") from exc

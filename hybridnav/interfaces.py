@@ -122,6 +122,15 @@ class LocalPlanner(ABC):
         """
 
 
+class ExportablePlanner(ABC):
+    """A local planner whose decision step can also run as exported graphs (the stack's `local_runtime`)."""
+
+    @abstractmethod
+    def set_runtime(self, runtime: str) -> None:
+        """Run propose() from now on in `runtime`, "torch" or "onnxruntime"; the stack calls it once, after the
+        weights are loaded, so any export happens before the first decision and not inside its timing."""
+
+
 class LearnedLocalModel(LocalPlanner):
     """A local planner with weights: what training and Table I need. Concrete classes are also
     torch.nn.Modules.

@@ -126,15 +126,15 @@ def test_feature_cache_reencodes_only_new_frames_and_changes_nothing() -> None:
     frames = make_batch(samples=4)["frames"]
     goal = frames[-1]
     model.propose(frames[0:3], frames[3], goal, 4, seed=0, frame_ids=[0, 1, 2, 3], goal_id="g")
-    assert model.cache_stats == {"hits": 0, "misses": 5}
+    assert model.cache_stats == {"hits": 0, "misses": 4}  # the stacked goal encoder reads pixels: no goal entry
     step = model.propose(frames[1:4], frames[4], goal, 4, seed=0, frame_ids=[1, 2, 3, 4], goal_id="g")
-    assert model.cache_stats == {"hits": 4, "misses": 6}
+    assert model.cache_stats == {"hits": 3, "misses": 5}
     model.clear_cache()
     fresh = model.propose(frames[1:4], frames[4], goal, 4, seed=0)  # keyed by pixel digest, all re-encoded
     np.testing.assert_allclose(step.waypoints, fresh.waypoints, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(step.extras["bev"], fresh.extras["bev"], rtol=1e-5, atol=1e-6)
     digest_again = model.propose(frames[1:4], frames[4], goal, 4, seed=0)
-    assert model.cache_stats["hits"] == 4 + 5
+    assert model.cache_stats["hits"] == 3 + 4
     np.testing.assert_array_equal(digest_again.waypoints, fresh.waypoints)
     model.train()
     assert len(model._cache) == 0  # weights may change from here on

@@ -28,16 +28,21 @@ by gnss_scale, so every term is O(1); the GNSS term skips negatives, whose goal 
 trajectory.
 
 Deployment cache: everything computed from ONE frame (the per-frame BEV stem output, its BEV
-summary, and for goals the goal embedding input) is kept in an LRU keyed by the caller's frame
-id, or by a digest of the image bytes when no id is given. A step with a sliding context window
-and a fixed goal then runs the trunk, lift and pooling on the new frame only.
+summary, and for the "pooled" and "bev" goal encoders the goal's code) is kept in an LRU keyed by the
+caller's frame id, or by a digest of the image bytes when no id is given. A step with a sliding
+context window and a fixed goal then runs the trunk, lift and pooling on the new frame only.
+
+Deployment runtime (`set_runtime`): "torch" runs the decision step in eager PyTorch; "onnxruntime"
+runs its convolutional parts (trunk and lift, BEV stem, fusion convolutions, goal encoder) as
+exported ONNX graphs, built on the first step after a weight change (hybridnav.models.export).
+Training always runs in torch.
 """
 
 from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,8 +56,9 @@ from hybridnav.bev.lift import NORMS, LiftHead, conv_bn_act, depth_loss
 from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
 from hybridnav.camera import FrontCameraSpec
 from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import LearnedLocalModel, LocalScene
+from hybridnav.interfaces import ExportablePlanner, LearnedLocalModel, LocalScene
 from hybridnav.models.efficientnet import EfficientNetTrunk
+from hybridnav.models.export import RUNTIMES, ExportedGraph
 from hybridnav.models.heads import actions_from_raw, check_frames, propose_frames
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
@@ -78,7 +84,32 @@ def bev_fusion(in_channels: int, channels: int, embed_dim: int, norm: str) -> nn
         nn.AdaptiveAvgPool2d(4), nn.Flatten(), nn.Linear(16 * channels, embed_dim), nn.SiLU())
 
 
-class LBPM(nn.Module, LearnedLocalModel):
+class FrameEncoder(nn.Module):
+    """One batch of frames through the trunk and the lift, as the decision step runs (and exports) it."""
+
+    def __init__(self, trunk: EfficientNetTrunk, lift: LiftHead) -> None:
+        super().__init__()
+        self.trunk, self.lift = trunk, lift
+
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """→ (depth logits, context features, pooled stride-32 features)."""
+        feats = self.trunk(images)
+        logits, context = self.lift(feats)
+        return logits, context, feats[-1].mean(dim=(2, 3))
+
+
+class ChannelsLastInput(nn.Module):
+    """`module` fed (n, H, W, C): BEV pooling writes that layout, so the runtime gets it without a copy."""
+
+    def __init__(self, module: nn.Module) -> None:
+        super().__init__()
+        self.module = module
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.module(x.permute(0, 3, 1, 2))
+
+
+class LBPM(nn.Module, LearnedLocalModel, ExportablePlanner):
     """Local BEV planning model (Dual-BEV Nav, section III-A)."""
 
     def __init__(self, context_size: int = 5, horizon: int = 5, latent_dim: int = 32, bev_channels: int = 64,
@@ -143,26 +174,42 @@ class LBPM(nn.Module, LearnedLocalModel):
         self._cache: OrderedDict[tuple[str, Hashable], tuple[torch.Tensor, ...]] = OrderedDict()
         self.cache_size = cache_size
         self.cache_stats = {"hits": 0, "misses": 0}
+        self.runtime = "torch"
+        self._deployed: dict[str, Callable[[torch.Tensor], Any]] | None = None
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)
 
     # ----- cache bookkeeping: cached features are only valid for the weights they came from -----
     def clear_cache(self) -> None:
-        """Forget cached frame features; needed after changing weights other than by load_state_dict/train."""
+        """Forget cached frame features: the next step starts cold, as an episode's first one does."""
         self._cache.clear()
+
+    def weights_changed(self) -> None:
+        """Forget cached features and exported graphs; needed after changing weights other than by
+        load_state_dict, train() or to()."""
+        self._cache.clear()
+        self._deployed = None
+
+    def set_runtime(self, runtime: str) -> None:
+        """Run the decision step in "torch" (eager) or "onnxruntime" (exported graphs, CPU); see the module
+        docstring. Candidates agree to float rounding (docs/speed.md gives the measured difference)."""
+        if runtime not in RUNTIMES:
+            raise HybridnavError(f"lbpm: runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
+        self.runtime = runtime
+        self._deployed = self._deploy()
 
     def train(self, mode: bool = True) -> LBPM:
         if mode:  # entering training: weights are about to change
-            self.clear_cache()
+            self.weights_changed()
         return super().train(mode)
 
     def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
-        self.clear_cache()
+        self.weights_changed()
         return super().load_state_dict(state_dict, strict=strict, assign=assign)
 
     def _apply(self, fn: Any, recurse: bool = True) -> LBPM:  # .to(), .cuda(), .half(): cached tensors go stale
-        self.clear_cache()
+        self.weights_changed()
         return super()._apply(fn, recurse)
 
     def _plan(self, device: torch.device) -> PoolPlan:
@@ -172,12 +219,11 @@ class LBPM(nn.Module, LearnedLocalModel):
         return self._plans[key]
 
     # ----- per-frame encoders -----
-    def _bev(self, feats: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """Trunk features of n frames → (depth logits (n, D, h, w), BEV (n, C, NX, NY))."""
-        logits, context = self.lift(feats)
+    def _pool(self, logits: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
+        """Lift outputs of n frames → BEV (n, C, NX, NY): the depth softmax splats the context into cells."""
         depth = logits.softmax(dim=1)
         bev = bev_pool(depth.unsqueeze(1), context.unsqueeze(1), self._plan(logits.device))
-        return logits, bev.to(context.dtype)
+        return bev.to(context.dtype)
 
     def _decode(self, obs: torch.Tensor, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         out = self.head(self.decoder(torch.cat([obs, z], dim=-1)))
@@ -208,8 +254,8 @@ class LBPM(nn.Module, LearnedLocalModel):
         pos = torch.full((frames.shape[0],), -1, dtype=torch.long, device=frames.device)
         pos[used] = torch.arange(used.numel(), device=frames.device)
         feats = self.trunk(frames[used])
-        logits, bev = self._bev([f[pos[lifted]] for f in feats])
-        codes = self.bev_stem(bev)
+        logits, context = self.lift([f[pos[lifted]] for f in feats])
+        codes = self.bev_stem(self._pool(logits, context))
         code_pos = torch.full_like(pos, -1)
         code_pos[lifted] = torch.arange(lifted.numel(), device=frames.device)
         obs = self.fuse(codes[code_pos[obs_idx]].flatten(1, 2))  # (B, P+1, C, h, w) stacked on channels
@@ -295,6 +341,47 @@ class LBPM(nn.Module, LearnedLocalModel):
         return self._decode(enc["obs"], mu)[0]
 
     # ----- deployment -----
+    def _deploy_parts(self) -> dict[str, tuple[nn.Module, nn.Module | None]]:
+        """The decision step's networks as (front, tail): the runtime runs the front, torch the tail.
+
+        The fronts hold the convolutions, where the time goes. The tails are small linear layers, and the
+        adaptive pooling of a 7×7 map to 4×4 in the fusion, which ONNX cannot express (4 does not divide 7).
+        """
+        split = len(self.fuse) - 4  # bev_fusion: its convolutions, then pool, flatten, linear, SiLU
+        parts: dict[str, tuple[nn.Module, nn.Module | None]] = {
+            "frame": (FrameEncoder(self.trunk, self.lift), None), "stem": (ChannelsLastInput(self.bev_stem), None),
+            "fuse": (self.fuse[:split], self.fuse[split:])}
+        if self.goal_encoder == "stacked":
+            parts["goal"] = (self.goal_net[0], self.goal_net[1:])
+        elif self.goal_encoder == "bev":
+            parts["goal"] = (self.goal_net[:split], self.goal_net[split:])
+        return parts
+
+    def _deploy_examples(self) -> dict[str, torch.Tensor]:
+        """One input per front, with the shapes the decision step feeds it (the batch dimension stays free)."""
+        c, n = self.bev_stem[0].in_channels, self.grid.nx // STEM_STRIDE
+        image = torch.zeros(1, 3, self.image_height, self.image_width)
+        return {"frame": image, "stem": torch.zeros(1, self.grid.nx, self.grid.ny, c),
+                "fuse": torch.zeros(1, (self.context_size + 1) * c, n, n),
+                "goal": torch.zeros(1, 6, self.image_height, self.image_width) if self.goal_encoder == "stacked"
+                else torch.zeros(1, 2 * c, n, n)}
+
+    def _deploy(self) -> dict[str, Callable[[torch.Tensor], Any]]:
+        """Each part of the decision step as one callable in the chosen runtime (exported from today's weights)."""
+        deployed: dict[str, Callable[[torch.Tensor], Any]] = {}
+        examples = self._deploy_examples() if self.runtime == "onnxruntime" else {}
+        for name, (front, tail) in self._deploy_parts().items():
+            run: Callable[[torch.Tensor], Any] = (
+                ExportedGraph(front, (examples[name],), f"lbpm {name}") if self.runtime == "onnxruntime" else front)
+            deployed[name] = run if tail is None else (lambda y, run=run, tail=tail: tail(run(y)))
+        return deployed
+
+    def _run(self, part: str, x: torch.Tensor) -> Any:
+        """Part `part` of the decision step on `x`, in the chosen runtime."""
+        if self._deployed is None:  # the weights changed since the last export
+            self._deployed = self._deploy()
+        return self._deployed[part](x)
+
     def _cached(self, frames: torch.Tensor, keys: list[tuple[str, Hashable]]) -> list[tuple[torch.Tensor, ...]]:
         """Per-frame encodings, running the trunk (and lift for 'obs' keys) only on frames not seen before."""
         missing = [i for i, k in enumerate(keys) if k not in self._cache]
@@ -302,15 +389,14 @@ class LBPM(nn.Module, LearnedLocalModel):
         self.cache_stats["misses"] += len(missing)
         fresh: dict[int, tuple[torch.Tensor, ...]] = {}
         if missing:
-            feats = self.trunk(frames[missing])
+            logits, context, pooled = self._run("frame", frames[missing])
             obs_rows = [r for r, i in enumerate(missing) if keys[i][0] == "obs"]
             if obs_rows:
-                _, bev = self._bev([f[obs_rows] for f in feats])
-                codes = self.bev_stem(bev)
+                bev = self._pool(logits[obs_rows], context[obs_rows])
+                codes = self._run("stem", bev.permute(0, 2, 3, 1))
                 summary = bev.float().norm(dim=1)  # (n, NX, NY): where the lift put feature energy
                 for n, r in enumerate(obs_rows):
                     fresh[missing[r]] = (codes[n], summary[n])
-            pooled = feats[-1].mean(dim=(2, 3))
             for r, i in enumerate(missing):
                 if keys[i][0] == "goal":
                     fresh[i] = (pooled[r],)
@@ -357,24 +443,26 @@ class LBPM(nn.Module, LearnedLocalModel):
         frames = obs
         if goal is not None:
             goal_frame = propose_frames(goal, 1, self.image_width, self.image_height, "lbpm.propose goal", device)
-            kind = "obs" if self.goal_encoder == "bev" else "goal"  # a BEV goal is cached like any lifted frame
-            keys.append((kind, goal_id if goal_id is not None else self._digest(goal_frame[0])))
-            frames = torch.cat([obs, goal_frame])
+            if self.goal_encoder != "stacked":  # the stacked encoder reads the goal's pixels, no cached code
+                kind = "obs" if self.goal_encoder == "bev" else "goal"  # a BEV goal is cached like any lifted frame
+                keys.append((kind, goal_id if goal_id is not None else self._digest(goal_frame[0])))
+                frames = torch.cat([obs, goal_frame])
         if generator is None and seed is not None:
             generator = torch.Generator(device=device).manual_seed(seed)
         was_training = self.training
-        self.eval()
+        if was_training:  # a train()/eval() round trip visits every submodule, a few ms per step
+            self.eval()
         try:
             enc = self._cached(frames, keys)
             codes = torch.stack([e[0] for e in enc[:obs.shape[0]]])
-            obs_emb = self.fuse(codes.flatten(0, 1).unsqueeze(0)).expand(num_candidates, -1)
+            obs_emb = self._run("fuse", codes.flatten(0, 1).unsqueeze(0)).expand(num_candidates, -1)
             if goal is None:
                 z = self.posterior.prior(num_candidates, generator=generator, device=device)
             else:
                 if self.goal_encoder == "bev":
-                    goal_emb = self.goal_net(torch.cat([codes[-1], enc[-1][0]]).unsqueeze(0))
+                    goal_emb = self._run("goal", torch.cat([codes[-1], enc[-1][0]]).unsqueeze(0))
                 elif self.goal_encoder == "stacked":
-                    goal_emb = self.goal_net(torch.cat([obs[-1], goal_frame[0]]).unsqueeze(0))
+                    goal_emb = self._run("goal", torch.cat([obs[-1], goal_frame[0]]).unsqueeze(0))
                 else:
                     goal_emb = self.goal_net(enc[-1][0].unsqueeze(0))
                 _, mu, logvar = self.posterior(torch.cat([goal_emb, obs_emb[:1]], dim=-1))
@@ -383,6 +471,7 @@ class LBPM(nn.Module, LearnedLocalModel):
             distance, waypoints, gnss = self._decode(obs_emb, z)
             bev = enc[obs.shape[0] - 1][1]
         finally:
-            self.train(was_training)
+            if was_training:
+                self.train()
         return Candidates(waypoints=waypoints.double().cpu().numpy(), distance=distance.double().cpu().numpy(),
                           gnss_offset=gnss.double().cpu().numpy(), extras={"bev": bev.cpu().numpy().astype(np.float32)})

@@ -12,6 +12,7 @@ from hybridnav.errors import HybridnavError
 
 
 PRECISIONS = ("fp32", "bf16")
+LOCAL_RUNTIMES = ("auto", "torch", "onnxruntime")
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,10 @@ class StackConfig:
     local_precision: str = "fp32"
     """"bf16" runs a torch local model's decision step under bf16 autocast in channels_last (CPU AMX, CUDA):
     faster where the hardware has bf16 units, candidates within about 1 cm of fp32 (docs/speed.md)."""
+    local_runtime: str = "auto"
+    """What runs the local planner's decision step: "torch" (eager), "onnxruntime" (its convolutions as exported
+    ONNX graphs, CPU, fp32; 2.4x faster for LBPM, candidates within 1e-5 m, docs/speed.md), or "auto":
+    onnxruntime where the planner can export itself and runs on the CPU in fp32, torch otherwise."""
 
     def __post_init__(self) -> None:
         for key in ("decision_hz", "control_hz", "num_candidates", "context_spacing_s", "planning_time_s"):
@@ -47,6 +52,12 @@ class StackConfig:
         if self.local_precision not in PRECISIONS:
             raise HybridnavError(f"key 'local_precision' must be one of {', '.join(PRECISIONS)}, got "
                                  f"{self.local_precision!r}")
+        if self.local_runtime not in LOCAL_RUNTIMES:
+            raise HybridnavError(f"key 'local_runtime' must be one of {', '.join(LOCAL_RUNTIMES)}, got "
+                                 f"{self.local_runtime!r}")
+        if self.local_runtime == "onnxruntime" and self.local_precision == "bf16":
+            raise HybridnavError("keys 'local_runtime' = \"onnxruntime\" and 'local_precision' = \"bf16\" exclude "
+                                 "each other (bf16 is a torch autocast path); drop one of them")
         for key in ("replan_distance_m", "cost_weight", "p_lethal", "robot_radius_m"):
             if not getattr(self, key) >= 0:
                 raise HybridnavError(f"key '{key}' must be ≥ 0, got {getattr(self, key)!r}")

@@ -27,8 +27,9 @@ import torch
 from hybridnav.errors import HybridnavError
 from hybridnav.geometry import path_length, point_to_polyline, robot_to_world, world_to_robot
 from hybridnav.interfaces import (
-    GlobalModel, GlobalPlanner, LocalPlanner, LocalScene, SelectionContext, Selector, Tracker,
+    ExportablePlanner, GlobalModel, GlobalPlanner, LocalPlanner, LocalScene, SelectionContext, Selector, Tracker,
 )
+from hybridnav.models.export import onnxruntime_available
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.frames import EPS, FrameHistory, image_tensor
 from hybridnav.nav.goals import GoalTracker
@@ -97,6 +98,23 @@ def cost_from_probability(prob: RasterMap, config: StackConfig) -> RasterMap:
     return inflate(cost, config.robot_radius_m) if config.robot_radius_m > 0 else cost
 
 
+def decision_runtime(config: StackConfig, planner: LocalPlanner) -> str:
+    """The runtime the decision step runs in; "auto" takes onnxruntime wherever it can run, and an explicit
+    "onnxruntime" that cannot run is refused rather than quietly replaced."""
+    if config.local_runtime == "torch":
+        return "torch"
+    on_cpu = not isinstance(planner, torch.nn.Module) or all(p.device.type == "cpu" for p in planner.parameters())
+    problem = ("the local planner cannot export its decision step" if not isinstance(planner, ExportablePlanner)
+               else "its weights are not on the CPU" if not on_cpu
+               else "local_precision is bf16, a torch autocast path" if config.local_precision == "bf16"
+               else "the packages onnx and onnxruntime are not installed" if not onnxruntime_available() else None)
+    if problem is None:
+        return "onnxruntime"
+    if config.local_runtime == "onnxruntime":
+        raise HybridnavError(f"key 'local_runtime' is \"onnxruntime\" but {problem}; set it to \"auto\" or \"torch\"")
+    return "torch"
+
+
 class NavigationStack:
     """Built once from components, reset per episode (weights and solvers do not depend on the episode)."""
 
@@ -107,6 +125,9 @@ class NavigationStack:
         self.local_planner, self.selector, self.tracker = local_planner, selector, tracker
         self.global_model, self.global_planner = global_model, global_planner
         self.config = config or StackConfig()
+        self.local_runtime = decision_runtime(self.config, local_planner)
+        if isinstance(local_planner, ExportablePlanner):
+            local_planner.set_runtime(self.local_runtime)
         self.bf16 = self.config.local_precision == "bf16" and isinstance(local_planner, torch.nn.Module)
         self.autocast_device = "cpu"
         if self.bf16:

@@ -1,0 +1,84 @@
+"""Frozen parts of a network exported to ONNX and run by ONNX Runtime, for the decision step.
+
+Why: at batch 1 on a CPU, PyTorch's eager mode spends most of a small network's time outside the
+arithmetic. It dispatches every operator from Python, keeps BatchNorm as its own pass, and sends the
+1×1 and 3×3 convolutions of a one-image batch to its generic im2col path. ONNX Runtime folds
+BatchNorm into the convolutions, fuses the activations, and runs the convolutions through
+pre-packed MLAS kernels. On this project's 2-core CPU, one thread, it runs the EfficientNet-B0 trunk
+at 128×96 in 2.9 ms, where eager mode takes 9.1 ms; the MobileNet goal encoder takes 1.6 ms there
+against 6.4 ms (docs/speed.md).
+
+The exported graph is a copy of the weights at export time. Whoever holds it drops it when the
+weights change, just as the LBPM feature cache does. Export uses PyTorch's TorchScript-based ONNX
+exporter, the one that needs no onnxscript. It is deprecated from PyTorch 2.9 on but present in the
+pinned 2.13, and the warnings it prints on each export are silenced here.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from hybridnav.errors import HybridnavError
+
+RUNTIMES = ("torch", "onnxruntime")
+
+
+def onnxruntime_available() -> bool:
+    try:
+        import onnx  # noqa: F401  (the exporter writes through it)
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class ExportedGraph:
+    """`module`'s forward as an ONNX Runtime session: torch tensors in, torch tensors out, CPU only.
+
+    Dimension 0 of every input and output is left free, so one graph serves any batch of frames. The
+    session runs `threads` intra-op threads (default: torch's current count, 1 in a closed-loop worker),
+    and its workers sleep rather than spin when OMP_WAIT_POLICY=PASSIVE asks the same of OpenMP.
+    """
+
+    def __init__(self, module: nn.Module, example: Sequence[torch.Tensor], name: str, threads: int | None = None) -> None:
+        if not onnxruntime_available():
+            raise HybridnavError(f"{name}: the onnxruntime runtime needs the packages onnx and onnxruntime; "
+                                 "pip install onnx onnxruntime, or set local_runtime = \"torch\"")
+        import onnxruntime as ort
+
+        inputs = [f"input{i}" for i in range(len(example))]
+        modes = [(m, m.training) for m in module.modules()]  # wrappers and the modules they hold may differ
+        module.eval()
+        buffer = io.BytesIO()
+        try:
+            with warnings.catch_warnings(), torch.no_grad():
+                warnings.simplefilter("ignore")
+                torch.onnx.export(module, tuple(example), buffer, dynamo=False, input_names=inputs,
+                                  dynamic_axes={k: {0: "batch"} for k in inputs})
+        finally:
+            for m, training in modes:
+                m.training = training
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = threads or torch.get_num_threads()
+        options.inter_op_num_threads = 1
+        options.log_severity_level = 3  # warnings about unused initialisers are noise here
+        if os.environ.get("OMP_WAIT_POLICY", "").upper() == "PASSIVE":
+            options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        self.session = ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
+        self.inputs, self.name = inputs, name
+
+    def __call__(self, *tensors: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, ...]:
+        """The module's outputs: one tensor when it returns one, else a tuple in its order."""
+        if any(t.device.type != "cpu" for t in tensors):
+            raise HybridnavError(f"{self.name}: the onnxruntime runtime runs on the CPU, got a tensor on "
+                                 f"{tensors[0].device}; set local_runtime = \"torch\" for a model on a GPU")
+        feed = {k: np.ascontiguousarray(t.detach().float().numpy()) for k, t in zip(self.inputs, tensors)}
+        outputs = tuple(torch.from_numpy(o) for o in self.session.run(None, feed))
+        return outputs[0] if len(outputs) == 1 else outputs
