@@ -10,7 +10,7 @@ sweep with each executor into a fresh store and prints
 - the same inside the workers (per-episode wall times), which is what more episodes per sweep tend to;
 - the 2-worker / 1-worker ratio, and Ray with 2 local workers.
 
-    OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_episodes.py --episodes 8 [--precision bf16]
+    OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_episodes.py --episodes 8 [--runtime torch] [--precision bf16]
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import torch  # noqa: E402
 from hybridnav.eval.store import ResultStore  # noqa: E402
 from hybridnav.eval.sweep import run_sweep  # noqa: E402
 from hybridnav.models.gbpm import GBPM  # noqa: E402
+from hybridnav.nav.config import LOCAL_RUNTIMES  # noqa: E402
 from hybridnav.registry import create  # noqa: E402
 from hybridnav.train.checkpoint import save_checkpoint  # noqa: E402
 from hybridnav.train.profiles import get_profile  # noqa: E402
@@ -51,6 +52,7 @@ global_model = {{ name = "gbpm", checkpoint = "{gbpm}" }}
 selector = {{ name = "fusion", k = 0.5, w_goal = 1.0, subgoal = "endpoint" }}
 tracker = "mpc"
 local_precision = "{precision}"
+local_runtime = "{runtime}"
 
 [[scenarios]]
 name = "hard"
@@ -78,13 +80,15 @@ def main() -> None:
     parser.add_argument("--time-limit", type=float, default=20.0, help="simulated seconds per episode")
     parser.add_argument("--size", type=float, default=120.0, help="world size in metres (the cpu plan's)")
     parser.add_argument("--precision", choices=["fp32", "bf16"], default="fp32", help="the stack's local_precision")
+    parser.add_argument("--runtime", choices=LOCAL_RUNTIMES, default="auto", help="the stack's local_runtime")
     parser.add_argument("--skip-ray", action="store_true")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         lbpm, gbpm = checkpoints(Path(tmp))
         config = Path(tmp) / "bench.toml"
         config.write_text(CONFIG.format(episodes=args.episodes, size=args.size, time_limit=args.time_limit,
-                                        lbpm=lbpm, gbpm=gbpm, precision=args.precision))
+                                        lbpm=lbpm, gbpm=gbpm, precision=args.precision,
+                                        runtime=args.runtime))
         runs = [("local, 1 worker", "local", 1), (f"local, {args.workers} workers", "local", args.workers)]
         if not args.skip_ray:
             runs.append((f"ray (local instance), {args.workers} workers", "ray", args.workers))
@@ -99,7 +103,8 @@ def main() -> None:
             inside = simulated / (float(np.sum([r.wall_s for r in rows])) / workers)
             results.append((label, simulated / summary["elapsed_s"], inside, summary["elapsed_s"]))
     print(f"\n{args.episodes} episodes of up to {args.time_limit:g} s simulated (Hard goals), world {args.size:g} m, "
-          f"LBPM+GBPM at cpu-profile sizes, local_precision {args.precision}, {os.cpu_count()} CPUs, "
+          f"LBPM+GBPM at cpu-profile sizes, local_precision {args.precision}, local_runtime {args.runtime}, "
+          f"{os.cpu_count()} CPUs, "
           f"load average {os.getloadavg()[0]:.1f}")
     for label, end_to_end, inside, elapsed in results:
         print(f"{label:36s} {end_to_end:5.1f}x real time end-to-end ({elapsed:6.1f} s)   "

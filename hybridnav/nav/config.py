@@ -42,7 +42,7 @@ class StackConfig:
     faster where the hardware has bf16 units, candidates within about 1 cm of fp32 (docs/speed.md)."""
     local_runtime: str = "auto"
     """What runs the local planner's decision step: "torch" (eager), "onnxruntime" (its convolutions as exported
-    ONNX graphs, CPU, fp32; 2.4x faster for LBPM, candidates within 1e-5 m, docs/speed.md), or "auto":
+    ONNX graphs, CPU, fp32; LBPM's step 2-3x faster, candidates within 1e-5 m, docs/speed.md), or "auto":
     onnxruntime where the planner can export itself and runs on the CPU in fp32, torch otherwise."""
 
     def __post_init__(self) -> None:
