@@ -28,12 +28,13 @@ from torch import nn
 from hybridnav.data.batch import gather
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel, LocalScene
+from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames, waypoint_targets
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.types import Candidates
 
 
-class GNM(nn.Module, LearnedLocalModel):
+class GNM(ExportableModule, nn.Module, LearnedLocalModel):
     """Stacked-frame goal-conditioned distance and action model."""
 
     def __init__(self, context_size: int = 5, horizon: int = 5, width_mult: float = 1.0, last_channel: int = 1280,
@@ -63,6 +64,13 @@ class GNM(nn.Module, LearnedLocalModel):
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)
+
+    def deploy_parts(self) -> dict[str, tuple[nn.Module, nn.Module | None]]:
+        return {"forward": (self, None)}  # one graph: both encoders and the heads
+
+    def deploy_examples(self) -> dict[str, tuple[torch.Tensor, ...]]:
+        size = (self.image_height, self.image_width)
+        return {"forward": (torch.zeros(1, 3 * (self.context_size + 1), *size), torch.zeros(1, 3, *size))}
 
     def forward(self, obs_stack: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """obs_stack (B, 3·(P+1), H, W), goal (B, 3, H, W) → distance (B,), actions (B, H, 4) in spacing units."""
@@ -105,9 +113,11 @@ class GNM(nn.Module, LearnedLocalModel):
             for name, images, count in (("context", context, self.context_size), ("current", current, 1),
                                         ("goal", goal, 1))])
         was_training = self.training
-        self.eval()
-        distance, actions = self(frames[:-1].reshape(1, -1, *frames.shape[-2:]), frames[-1:])
-        self.train(was_training)
+        if was_training:  # a train()/eval() round trip visits every submodule
+            self.eval()
+        distance, actions = self.run_part("forward", frames[:-1].reshape(1, -1, *frames.shape[-2:]), frames[-1:])
+        if was_training:
+            self.train()
         waypoints = actions.cpu().numpy().astype(np.float64)
         waypoints[..., :2] *= self.waypoint_spacing
         return Candidates(waypoints=waypoints, distance=distance.cpu().numpy().astype(np.float64),

@@ -29,13 +29,14 @@ from torch import nn
 
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel, LocalScene
+from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames, waypoint_targets
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
 from hybridnav.types import Candidates
 
 
-class ViKiNG(nn.Module, LearnedLocalModel):
+class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
     """Current view + latent goal → temporal distance, waypoints, GNSS offset."""
 
     context_size = 0  # ViKiNG sees only the current observation
@@ -66,6 +67,14 @@ class ViKiNG(nn.Module, LearnedLocalModel):
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)
+
+    def deploy_parts(self) -> dict[str, tuple[nn.Module, nn.Module | None]]:
+        return {"obs": (nn.Sequential(self.obs_encoder, self.compress_obs), None),
+                "goal": (nn.Sequential(self.goal_encoder, self.compress_goal), self.latent)}
+
+    def deploy_examples(self) -> dict[str, tuple[torch.Tensor, ...]]:
+        size = (self.image_height, self.image_width)
+        return {"obs": (torch.zeros(1, 3, *size),), "goal": (torch.zeros(1, 6, *size),)}
 
     def posterior(self, current: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(z, mu, logvar) of q(z | goal, current); z is mu in eval mode."""
@@ -119,18 +128,20 @@ class ViKiNG(nn.Module, LearnedLocalModel):
         device = next(self.parameters()).device
         cur = self._one_frame(current, device, "viking.propose current")
         was_training = self.training
-        self.eval()
-        obs_feat = self.compress_obs(self.obs_encoder(cur)).expand(num_candidates, -1)
+        if was_training:  # a train()/eval() round trip visits every submodule
+            self.eval()
+        obs_feat = self.run_part("obs", cur).expand(num_candidates, -1)
         if goal is None:
             z = self.latent.prior(num_candidates, device=device)
         else:
             goal_t = self._one_frame(goal, device, "viking.propose goal")
-            _, mu, logvar = self.posterior(cur, goal_t)
+            _, mu, logvar = self.run_part("goal", torch.cat([cur, goal_t], dim=1))  # self.posterior, deployed
             noise = torch.randn(num_candidates, mu.shape[1], device=device)
             noise[0] = 0.0
             z = mu + noise * torch.exp(0.5 * logvar)
         distance, actions, offset = self.decode(obs_feat, z)
-        self.train(was_training)
+        if was_training:
+            self.train()
         waypoints = actions.cpu().numpy().astype(np.float64)
         waypoints[..., :2] *= self.waypoint_spacing
         return Candidates(waypoints=waypoints, distance=distance.cpu().numpy().astype(np.float64),

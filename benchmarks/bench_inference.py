@@ -7,8 +7,8 @@ onnxruntime for LBPM on a CPU) and in eager torch:
 - cached: a sliding window as on the robot (each step brings one new current frame, the oldest
   context frame leaves, the goal stays), frames keyed by their timestamp ids;
 - cached, pixel digest: the same, but without ids, so frames are keyed by hashing their pixels.
-GNM (hybridnav.baselines.gnm:GNM) is timed on the same frames, as it runs in the stack (eager torch), and,
-for comparison only, with its forward exported to onnxruntime too.
+GNM (hybridnav.baselines.gnm:GNM) is timed on the same frames in eager torch (`GNM step`, the yardstick the
+ratios use) and in the runtime the stack picks for it.
 
     .venv/bin/python benchmarks/bench_inference.py [--steps 30] [--threads 1] [--checkpoint runs/cpu/lbpm --gnm-checkpoint runs/cpu/gnm]
 
@@ -32,7 +32,6 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from hybridnav.models.export import ExportedGraph
 from hybridnav.models.lbpm import LBPM
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.stack import decision_runtime
@@ -135,13 +134,9 @@ def main() -> None:
 
         gnm_ms = median_ms(gnm_step, args.steps)
         rows.append(("GNM step (stacked frames, 1 candidate)", gnm_ms))
-        if runtime == "onnxruntime":
-            graph = ExportedGraph(gnm, (stream[None, :p + 1].flatten(1, 2), goal[None]), "gnm")
-
-            def gnm_exported(i: int) -> object:
-                return graph(stream[None, i:i + p + 1].flatten(1, 2), goal[None])
-
-            rows.append(("GNM forward, exported to onnxruntime (comparison)", median_ms(gnm_exported, args.steps)))
+        gnm.set_runtime(decision_runtime(StackConfig(), gnm))
+        if gnm.runtime != "torch":
+            rows.append((f"GNM step, {gnm.runtime} (as the stack runs it)", median_ms(gnm_step, args.steps)))
     ref = rows[0][1]
     size = f"{args.checkpoint}, trained" if args.checkpoint else "default size, random init"
     print(f"LBPM {size} ({sum(q.numel() for q in model.parameters()) / 1e6:.2f} M params, "
@@ -152,12 +147,15 @@ def main() -> None:
         print(f"  {name:50s} {ms:8.2f} ms   {ref / ms:5.2f}x faster than LBPM cold")
     for name, other in ((runtime, deployed), ("bf16", low)):
         end, distance = largest_gaps(reference, other)
-        print(f"{name} against eager fp32 on the same steps: end points within {end * 100:.5f} cm, temporal distance "
-              f"within {distance:.5f} steps")
+        print(f"{name} against eager fp32 on the same steps: end points within {end:.1e} m, temporal distance "
+              f"within {distance:.1e} steps")
     if gnm_ms:
         for name, ms in rows:
             if name.startswith("LBPM cached") and "digest" not in name:
                 print(f"{name} / GNM step: {ms / gnm_ms:.2f} (target <= 0.35)")
+        same = dict(rows).get(f"GNM step, {runtime} (as the stack runs it)")
+        if same:
+            print(f"LBPM cached / GNM step, both in {runtime}: {dict(rows)['LBPM cached (1 new frame, ids)'] / same:.2f}")
 
 
 if __name__ == "__main__":

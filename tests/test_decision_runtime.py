@@ -11,6 +11,8 @@ import pytest
 import torch
 
 import test_eval_fakes as fakes
+from hybridnav.baselines.gnm import GNM
+from hybridnav.baselines.viking import ViKiNG
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.experiment import load_experiment
 from hybridnav.models.lbpm import LBPM
@@ -63,6 +65,35 @@ def test_onnxruntime_gives_torch_candidates_cold_and_cached(goal_encoder: str) -
         model.set_runtime("onnxruntime")
         exported = sliding_steps(model, frames, goal)
         assert_same_candidates(eager, exported)
+    assert not np.array_equal(eager[0].waypoints, exported[0].waypoints)  # it did run elsewhere
+
+
+@pytest.mark.parametrize("name", ["gnm", "viking"])
+def test_the_baselines_on_onnxruntime_give_their_torch_candidates(name: str) -> None:
+    torch.manual_seed(0)
+    size = dict(image_width=TINY["image_width"], image_height=TINY["image_height"], horizon=4, width_mult=0.25)
+    model = GNM(context_size=3, **size) if name == "gnm" else ViKiNG(**size)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    for seed in range(3):
+        loss, _ = model.loss(make_batch(seed=seed))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    frames = torch.rand(6, 3, TINY["image_height"], TINY["image_width"], generator=torch.Generator().manual_seed(3))
+
+    def steps(runtime: str) -> list[Any]:
+        model.set_runtime(runtime)
+        out = []
+        for i in range(2):
+            torch.manual_seed(i)  # ViKiNG samples its latents from the global generator
+            out.append(model.propose(frames[i:i + 3], frames[i + 3], frames[-1], 4))
+        return out
+
+    eager, exported = steps("torch"), steps("onnxruntime")
+    for x, y in zip(eager, exported, strict=True):
+        np.testing.assert_allclose(x.waypoints, y.waypoints, atol=TOLERANCE_M, rtol=0)
+        np.testing.assert_allclose(x.distance, y.distance, atol=1e-3, rtol=0)
     assert not np.array_equal(eager[0].waypoints, exported[0].waypoints)  # it did run elsewhere
 
 

@@ -19,13 +19,16 @@ from __future__ import annotations
 import io
 import os
 import warnings
-from collections.abc import Sequence
+from abc import abstractmethod
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import ExportablePlanner
 
 RUNTIMES = ("torch", "onnxruntime")
 
@@ -82,3 +85,64 @@ class ExportedGraph:
         feed = {k: np.ascontiguousarray(t.detach().float().numpy()) for k, t in zip(self.inputs, tensors)}
         outputs = tuple(torch.from_numpy(o) for o in self.session.run(None, feed))
         return outputs[0] if len(outputs) == 1 else outputs
+
+
+class ExportableModule(ExportablePlanner):
+    """`set_runtime` for a torch local planner whose decision step is a few frozen parts (`deploy_parts`).
+
+    Mixed in before nn.Module, so that its hooks see every weight change: entering train mode,
+    load_state_dict() and .to() drop the exported graphs, and the next step exports them again from the new
+    weights. After editing weights in place in any other way, call weights_changed().
+    """
+
+    runtime = "torch"
+    _deployed: dict[str, Callable[..., Any]] | None = None
+
+    @abstractmethod
+    def deploy_parts(self) -> dict[str, tuple[nn.Module, nn.Module | None]]:
+        """The decision step's networks as {name: (front, tail)}: the runtime runs the front, torch the tail
+        (None: nothing after it). Fronts hold the convolutions; tails hold what ONNX cannot express."""
+
+    @abstractmethod
+    def deploy_examples(self) -> dict[str, tuple[torch.Tensor, ...]]:
+        """One input tuple per front, with the shapes the decision step feeds it (dimension 0 stays free)."""
+
+    def set_runtime(self, runtime: str) -> None:
+        if runtime not in RUNTIMES:
+            raise HybridnavError(f"{type(self).__name__}: runtime must be one of {', '.join(RUNTIMES)}, "
+                                 f"got {runtime!r}")
+        self.runtime = runtime
+        self._deployed = self._deploy()
+
+    def weights_changed(self) -> None:
+        self._deployed = None
+
+    def run_part(self, part: str, *inputs: torch.Tensor) -> Any:
+        """Part `part` of the decision step on `inputs`, in the chosen runtime."""
+        if self._deployed is None:
+            self._deployed = self._deploy()
+        return self._deployed[part](*inputs)
+
+    def _deploy(self) -> dict[str, Callable[..., Any]]:
+        deployed: dict[str, Callable[..., Any]] = {}
+        examples = self.deploy_examples() if self.runtime == "onnxruntime" else {}
+        name = type(self).__name__
+        for part, (front, tail) in self.deploy_parts().items():
+            run: Callable[..., Any] = (ExportedGraph(front, examples[part], f"{name} {part}")
+                                       if self.runtime == "onnxruntime" else front)
+            deployed[part] = run if tail is None else (lambda *x, run=run, tail=tail: tail(run(*x)))
+        return deployed
+
+    # The hooks through which weights change (nn.Module's methods follow in the MRO).
+    def train(self, mode: bool = True) -> Any:
+        if mode:
+            self.weights_changed()
+        return super().train(mode)  # type: ignore[misc]
+
+    def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
+        self.weights_changed()
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)  # type: ignore[misc]
+
+    def _apply(self, fn: Any, recurse: bool = True) -> Any:  # .to(), .cuda(), .half()
+        self.weights_changed()
+        return super()._apply(fn, recurse)  # type: ignore[misc]

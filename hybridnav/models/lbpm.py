@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Hashable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,9 +56,9 @@ from hybridnav.bev.lift import NORMS, LiftHead, conv_bn_act, depth_loss
 from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
 from hybridnav.camera import FrontCameraSpec
 from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import ExportablePlanner, LearnedLocalModel, LocalScene
+from hybridnav.interfaces import LearnedLocalModel, LocalScene
 from hybridnav.models.efficientnet import EfficientNetTrunk
-from hybridnav.models.export import RUNTIMES, ExportedGraph
+from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import actions_from_raw, check_frames, propose_frames
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
@@ -109,7 +109,7 @@ class ChannelsLastInput(nn.Module):
         return self.module(x.permute(0, 3, 1, 2))
 
 
-class LBPM(nn.Module, LearnedLocalModel, ExportablePlanner):
+class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
     """Local BEV planning model (Dual-BEV Nav, section III-A)."""
 
     def __init__(self, context_size: int = 5, horizon: int = 5, latent_dim: int = 32, bev_channels: int = 64,
@@ -174,8 +174,6 @@ class LBPM(nn.Module, LearnedLocalModel, ExportablePlanner):
         self._cache: OrderedDict[tuple[str, Hashable], tuple[torch.Tensor, ...]] = OrderedDict()
         self.cache_size = cache_size
         self.cache_stats = {"hits": 0, "misses": 0}
-        self.runtime = "torch"
-        self._deployed: dict[str, Callable[[torch.Tensor], Any]] | None = None
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)
@@ -185,32 +183,9 @@ class LBPM(nn.Module, LearnedLocalModel, ExportablePlanner):
         """Forget cached frame features: the next step starts cold, as an episode's first one does."""
         self._cache.clear()
 
-    def weights_changed(self) -> None:
-        """Forget cached features and exported graphs; needed after changing weights other than by
-        load_state_dict, train() or to()."""
+    def weights_changed(self) -> None:  # cached features came from the old weights too
         self._cache.clear()
-        self._deployed = None
-
-    def set_runtime(self, runtime: str) -> None:
-        """Run the decision step in "torch" (eager) or "onnxruntime" (exported graphs, CPU); see the module
-        docstring. Candidates agree to float rounding (docs/speed.md gives the measured difference)."""
-        if runtime not in RUNTIMES:
-            raise HybridnavError(f"lbpm: runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
-        self.runtime = runtime
-        self._deployed = self._deploy()
-
-    def train(self, mode: bool = True) -> LBPM:
-        if mode:  # entering training: weights are about to change
-            self.weights_changed()
-        return super().train(mode)
-
-    def load_state_dict(self, state_dict: Any, strict: bool = True, assign: bool = False) -> Any:
-        self.weights_changed()
-        return super().load_state_dict(state_dict, strict=strict, assign=assign)
-
-    def _apply(self, fn: Any, recurse: bool = True) -> LBPM:  # .to(), .cuda(), .half(): cached tensors go stale
-        self.weights_changed()
-        return super()._apply(fn, recurse)
+        super().weights_changed()
 
     def _plan(self, device: torch.device) -> PoolPlan:
         key = str(device)
@@ -341,12 +316,9 @@ class LBPM(nn.Module, LearnedLocalModel, ExportablePlanner):
         return self._decode(enc["obs"], mu)[0]
 
     # ----- deployment -----
-    def _deploy_parts(self) -> dict[str, tuple[nn.Module, nn.Module | None]]:
-        """The decision step's networks as (front, tail): the runtime runs the front, torch the tail.
-
-        The fronts hold the convolutions, where the time goes. The tails are small linear layers, and the
-        adaptive pooling of a 7×7 map to 4×4 in the fusion, which ONNX cannot express (4 does not divide 7).
-        """
+    def deploy_parts(self) -> dict[str, tuple[nn.Module, nn.Module | None]]:
+        """The tails: small linear layers, and the fusion's adaptive pooling of a 7×7 map to 4×4, which ONNX
+        cannot express (4 does not divide 7)."""
         split = len(self.fuse) - 4  # bev_fusion: its convolutions, then pool, flatten, linear, SiLU
         parts: dict[str, tuple[nn.Module, nn.Module | None]] = {
             "frame": (FrameEncoder(self.trunk, self.lift), None), "stem": (ChannelsLastInput(self.bev_stem), None),
@@ -357,30 +329,13 @@ class LBPM(nn.Module, LearnedLocalModel, ExportablePlanner):
             parts["goal"] = (self.goal_net[:split], self.goal_net[split:])
         return parts
 
-    def _deploy_examples(self) -> dict[str, torch.Tensor]:
-        """One input per front, with the shapes the decision step feeds it (the batch dimension stays free)."""
+    def deploy_examples(self) -> dict[str, tuple[torch.Tensor, ...]]:
         c, n = self.bev_stem[0].in_channels, self.grid.nx // STEM_STRIDE
-        image = torch.zeros(1, 3, self.image_height, self.image_width)
-        return {"frame": image, "stem": torch.zeros(1, self.grid.nx, self.grid.ny, c),
-                "fuse": torch.zeros(1, (self.context_size + 1) * c, n, n),
-                "goal": torch.zeros(1, 6, self.image_height, self.image_width) if self.goal_encoder == "stacked"
-                else torch.zeros(1, 2 * c, n, n)}
-
-    def _deploy(self) -> dict[str, Callable[[torch.Tensor], Any]]:
-        """Each part of the decision step as one callable in the chosen runtime (exported from today's weights)."""
-        deployed: dict[str, Callable[[torch.Tensor], Any]] = {}
-        examples = self._deploy_examples() if self.runtime == "onnxruntime" else {}
-        for name, (front, tail) in self._deploy_parts().items():
-            run: Callable[[torch.Tensor], Any] = (
-                ExportedGraph(front, (examples[name],), f"lbpm {name}") if self.runtime == "onnxruntime" else front)
-            deployed[name] = run if tail is None else (lambda y, run=run, tail=tail: tail(run(y)))
-        return deployed
-
-    def _run(self, part: str, x: torch.Tensor) -> Any:
-        """Part `part` of the decision step on `x`, in the chosen runtime."""
-        if self._deployed is None:  # the weights changed since the last export
-            self._deployed = self._deploy()
-        return self._deployed[part](x)
+        return {"frame": (torch.zeros(1, 3, self.image_height, self.image_width),),
+                "stem": (torch.zeros(1, self.grid.nx, self.grid.ny, c),),
+                "fuse": (torch.zeros(1, (self.context_size + 1) * c, n, n),),
+                "goal": (torch.zeros(1, 6, self.image_height, self.image_width) if self.goal_encoder == "stacked"
+                         else torch.zeros(1, 2 * c, n, n),)}
 
     def _cached(self, frames: torch.Tensor, keys: list[tuple[str, Hashable]]) -> list[tuple[torch.Tensor, ...]]:
         """Per-frame encodings, running the trunk (and lift for 'obs' keys) only on frames not seen before."""
@@ -389,11 +344,11 @@ class LBPM(nn.Module, LearnedLocalModel, ExportablePlanner):
         self.cache_stats["misses"] += len(missing)
         fresh: dict[int, tuple[torch.Tensor, ...]] = {}
         if missing:
-            logits, context, pooled = self._run("frame", frames[missing])
+            logits, context, pooled = self.run_part("frame", frames[missing])
             obs_rows = [r for r, i in enumerate(missing) if keys[i][0] == "obs"]
             if obs_rows:
                 bev = self._pool(logits[obs_rows], context[obs_rows])
-                codes = self._run("stem", bev.permute(0, 2, 3, 1))
+                codes = self.run_part("stem", bev.permute(0, 2, 3, 1))
                 summary = bev.float().norm(dim=1)  # (n, NX, NY): where the lift put feature energy
                 for n, r in enumerate(obs_rows):
                     fresh[missing[r]] = (codes[n], summary[n])
@@ -455,14 +410,14 @@ class LBPM(nn.Module, LearnedLocalModel, ExportablePlanner):
         try:
             enc = self._cached(frames, keys)
             codes = torch.stack([e[0] for e in enc[:obs.shape[0]]])
-            obs_emb = self._run("fuse", codes.flatten(0, 1).unsqueeze(0)).expand(num_candidates, -1)
+            obs_emb = self.run_part("fuse", codes.flatten(0, 1).unsqueeze(0)).expand(num_candidates, -1)
             if goal is None:
                 z = self.posterior.prior(num_candidates, generator=generator, device=device)
             else:
                 if self.goal_encoder == "bev":
-                    goal_emb = self._run("goal", torch.cat([codes[-1], enc[-1][0]]).unsqueeze(0))
+                    goal_emb = self.run_part("goal", torch.cat([codes[-1], enc[-1][0]]).unsqueeze(0))
                 elif self.goal_encoder == "stacked":
-                    goal_emb = self._run("goal", torch.cat([obs[-1], goal_frame[0]]).unsqueeze(0))
+                    goal_emb = self.run_part("goal", torch.cat([obs[-1], goal_frame[0]]).unsqueeze(0))
                 else:
                     goal_emb = self.goal_net(enc[-1][0].unsqueeze(0))
                 _, mu, logvar = self.posterior(torch.cat([goal_emb, obs_emb[:1]], dim=-1))

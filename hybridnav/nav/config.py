@@ -42,8 +42,9 @@ class StackConfig:
     faster where the hardware has bf16 units, candidates within about 1 cm of fp32 (docs/speed.md)."""
     local_runtime: str = "auto"
     """What runs the local planner's decision step: "torch" (eager), "onnxruntime" (its convolutions as exported
-    ONNX graphs, CPU, fp32; LBPM's step 2-3x faster, candidates within 1e-5 m, docs/speed.md), or "auto":
-    onnxruntime where the planner can export itself and runs on the CPU in fp32, torch otherwise."""
+    ONNX graphs, CPU, fp32: LBPM's step 2-3x faster, GNM's and ViKiNG's 3-10x, candidates within 1e-5 m,
+    docs/speed.md), or "auto": onnxruntime where the planner can export itself (lbpm, gnm, viking) and runs on
+    the CPU in fp32, torch otherwise."""
 
     def __post_init__(self) -> None:
         for key in ("decision_hz", "control_hz", "num_candidates", "context_spacing_s", "planning_time_s"):
