@@ -132,3 +132,12 @@ def test_an_experiment_asking_onnxruntime_of_a_planner_that_cannot_export_is_ref
     with pytest.raises(HybridnavError, match=r"agents\[0\].*local_runtime.*'fake-fan' cannot export"):
         load_experiment(write_config(tmp_path, agent))
     load_experiment(write_config(tmp_path, AGENT.format(name="fan", extra="") + 'local_runtime = "auto"\n'))
+
+
+def test_a_part_onnx_cannot_express_is_refused_in_one_line() -> None:
+    from torch import nn
+
+    from hybridnav.models.export import ExportedGraph
+
+    with pytest.raises(HybridnavError, match=r"^pool: cannot export to ONNX \(.*local_runtime = \"torch\""):
+        ExportedGraph(nn.AdaptiveAvgPool2d(4), (torch.zeros(1, 2, 7, 7),), "pool")

@@ -65,6 +65,10 @@ class ExportedGraph:
                 warnings.simplefilter("ignore")
                 torch.onnx.export(module, tuple(example), buffer, dynamo=False, input_names=inputs,
                                   dynamic_axes={k: {0: "batch"} for k in inputs})
+        except Exception as exc:  # the exporter raises assorted types, with the whole graph in the message
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            raise HybridnavError(f"{name}: cannot export to ONNX ({type(exc).__name__}: {first[:200]}); set "
+                                 "local_runtime = \"torch\", or move the operator into the part's tail") from exc
         finally:
             for m, training in modes:
                 m.training = training
