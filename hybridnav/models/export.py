@@ -4,9 +4,9 @@ Why: at batch 1 on a CPU, PyTorch's eager mode spends most of a small network's 
 arithmetic. It dispatches every operator from Python, keeps BatchNorm as its own pass, and sends the
 1×1 and 3×3 convolutions of a one-image batch to its generic im2col path. ONNX Runtime folds
 BatchNorm into the convolutions, fuses the activations, and runs the convolutions through
-pre-packed MLAS kernels. On this project's 2-core CPU, one thread, it runs the EfficientNet-B0 trunk
-at 128×96 in 2.9 ms, where eager mode takes 9.1 ms; the MobileNet goal encoder takes 1.6 ms there
-against 6.4 ms (docs/speed.md).
+pre-packed MLAS kernels. On this project's 2-core CPU, one thread, it runs LBPM's trunk and lift at
+128×96 in 3.7 ms, where eager mode takes 11.1 ms, and the MobileNet goal encoder in 1.8 ms against
+6.4 ms (docs/speed.md).
 
 The exported graph is a copy of the weights at export time. Whoever holds it drops it when the
 weights change, just as the LBPM feature cache does. Export uses PyTorch's TorchScript-based ONNX
