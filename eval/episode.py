@@ -117,6 +117,7 @@ def run_episode(world: World, agent: Agent, plan: EpisodePlan, scenario: Scenari
         "candidate_spread_m": float(np.nanmean(timings.candidate_spread_m)) if timings.candidate_spread_m
         else float("nan"),
         "random_init": bool(agent.random_init), "learned_local_model": bool(agent.learned),
+        "local_runtime": stack.local_runtime,  # what "auto" resolved to: floats, and so chaotic episodes, depend on it
     })
     return metrics, traj
 

@@ -378,25 +378,30 @@ class Report:
 
     def provenance(self) -> Table | None:
         """The weights and files behind each agent, as the sweep read them; None when no agent has any."""
-        t = Table("Checkpoint provenance", ["agent", "input", "model", "checkpoint", "epoch", "sha256", "config"],
+        t = Table("Checkpoint provenance", ["agent", "input", "model", "checkpoint", "epoch", "sha256", "config",
+                                            "decision runtime"],
                   "What each agent ran with, read when its sweep started: the checkpoint directory latest.json "
                   "named, its epoch, the first 12 hex digits of the sha256 of model.safetensors (of the file, for a "
-                  "file input) and the model's constructor config.")
+                  "file input) and the model's constructor config; and what ran the local planner's decision step "
+                  "(the stack's local_runtime as resolved in the episodes).")
         for agent in self.agents:
             config = self.agent_configs[agent]
             inputs = config.get(PROVENANCE, {})
+            mine = [r for r in self.rows if r.agent == agent]
+            runtime = " / ".join(sorted({str(r.metrics["local_runtime"]) for r in mine
+                                         if "local_runtime" in r.metrics})) or "not recorded"
             for key, prov in sorted(inputs.items()):
                 if "weights_sha256" in prov:
                     p = CheckpointProvenance(**prov)
                     t.add(agent, key, p.name, p.checkpoint_dir, "?" if p.epoch is None else p.epoch, p.short_hash,
-                          p.config_text() or "none")
+                          p.config_text() or "none", runtime)
                 else:
-                    t.add(agent, key, "file", prov["path"], "–", prov.get("sha256", "–")[:12], "–")
+                    t.add(agent, key, "file", prov["path"], "–", prov.get("sha256", "–")[:12], "–", runtime)
             checkpoint = (config.get("local_model") or {}).get("checkpoint")
-            learned = learned_local_model([r for r in self.rows if r.agent == agent], config)
+            learned = learned_local_model(mine, config)
             if learned and "local_model.checkpoint" not in inputs:
                 t.add(agent, "local_model.checkpoint", _component(config, "local_model"),
-                      checkpoint or "none (random init)", "–", "not recorded" if checkpoint else "–", "–")
+                      checkpoint or "none (random init)", "–", "not recorded" if checkpoint else "–", "–", runtime)
         return t if t.rows else None
 
     def versus(self) -> Table | None:

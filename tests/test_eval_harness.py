@@ -318,6 +318,8 @@ time_limit_s = 3
     assert oracle["shortest_path_source"] in ("grid planner", "straight line (free)")
     assert rows["lbpm"].metrics["decisions"] >= 10 and rows["lbpm"].metrics["random_init"]
     assert not math.isnan(rows["gnm"].metrics["inference_ms_median"])
+    # local_runtime "auto": the learned models export their decision steps, the fan planner cannot
+    assert [rows[a].metrics["local_runtime"] for a in ("lbpm", "gnm", "fan+oracle")] == ["onnxruntime"] * 2 + ["torch"]
 
 
 def test_failed_episodes_are_skipped_on_resume_unless_retried(tmp_path: Path) -> None:
