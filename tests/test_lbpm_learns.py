@@ -47,14 +47,14 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-@pytest.fixture(scope="module")
-def trained() -> tuple[LBPM, SampleIndex, list[float]]:
+def train_lbpm(coverage_samples: int) -> tuple[LBPM, SampleIndex, list[float]]:
+    """STEPS full-batch Adam steps on the turning set; the same seed and data whatever the coverage loss."""
     trajectories = turning_set()
     index = SampleIndex(trajectories, context_size=3, horizon=4, max_distance=12, negative_prob=0.0, seed=0)
     torch.manual_seed(0)
     model = LBPM(context_size=3, horizon=4, latent_dim=8, bev_channels=8, width_mult=0.25, depth_mult=0.25,
                  image_width=W, image_height=H, embed_dim=32, lift_channels=16, fuse_channels=16,
-                 max_distance=12, goal_encoder="stacked", free_bits=0.1, coverage_samples=16,
+                 max_distance=12, goal_encoder="stacked", free_bits=0.1, coverage_samples=coverage_samples,
                  camera=trajectories[0].camera.to_dict())
     batch = index.batch(np.arange(len(index)))
     opt = torch.optim.Adam(model.parameters(), lr=2e-3)
@@ -68,6 +68,17 @@ def trained() -> tuple[LBPM, SampleIndex, list[float]]:
         losses.append(float(loss.detach()))
     model.eval()
     return model, index, losses
+
+
+@pytest.fixture(scope="module")
+def trained() -> tuple[LBPM, SampleIndex, list[float]]:
+    return train_lbpm(coverage_samples=16)
+
+
+@pytest.fixture(scope="module")
+def control() -> tuple[LBPM, SampleIndex, list[float]]:
+    """The same model and training without the coverage loss: what the loss must beat."""
+    return train_lbpm(coverage_samples=0)
 
 
 def test_training_loss_falls_at_least_five_fold(trained) -> None:
@@ -98,11 +109,13 @@ def test_exploration_candidates_are_spread(trained) -> None:
     assert spread >= 0.02, spread  # prior samples decode to distinct end points, not one path
 
 
-def test_exploration_candidates_cover_the_futures_they_learned(trained) -> None:
+def test_exploration_candidates_cover_the_futures_they_learned(trained, control) -> None:
     spread, label_spread = _spreads(trained)
-    # Prior samples cover a share of the futures the same view was followed by in training: measured 0.15 m
-    # against futures 0.62 m apart with the coverage loss, 0.07 m without it (coverage_samples = 0).
-    assert spread >= 0.2 * label_spread, (spread, label_spread)
+    without, _ = _spreads(control)
+    # Prior samples cover a share of the futures the same view was followed by in training. Measured 0.15 m
+    # against futures 0.62 m apart with the coverage loss and 0.07 m without it. A reordering of float sums
+    # once moved the first figure to 0.123 m, so the test compares against the control, with a loose floor.
+    assert spread >= 1.5 * without and spread >= 0.1 * label_spread, (spread, without, label_spread)
 
 
 def test_exploration_candidates_go_both_ways(trained) -> None:
