@@ -17,7 +17,6 @@ pinned 2.13, and the warnings it prints on each export are silenced here.
 from __future__ import annotations
 
 import io
-import os
 import warnings
 from abc import abstractmethod
 from collections.abc import Callable, Sequence
@@ -46,11 +45,13 @@ class ExportedGraph:
     """`module`'s forward as an ONNX Runtime session: torch tensors in, torch tensors out, CPU only.
 
     Dimension 0 of every input and output is left free, so one graph serves any batch of frames. The
-    session runs `threads` intra-op threads (default: torch's current count, 1 in a closed-loop worker),
-    and its workers sleep rather than spin when OMP_WAIT_POLICY=PASSIVE asks the same of OpenMP.
+    session runs in the calling thread by default (`threads = 1`). At batch 1 a second thread buys little,
+    and beside torch's OpenMP threads, which spin after each parallel region unless OMP_WAIT_POLICY=PASSIVE,
+    ONNX Runtime's own pool fights them for the cores: LBPM's step took 68-84 ms instead of 11 ms with both
+    pools at 2 threads on this project's 2-core CPU (docs/speed.md).
     """
 
-    def __init__(self, module: nn.Module, example: Sequence[torch.Tensor], name: str, threads: int | None = None) -> None:
+    def __init__(self, module: nn.Module, example: Sequence[torch.Tensor], name: str, threads: int = 1) -> None:
         if not onnxruntime_available():
             raise HybridnavError(f"{name}: the onnxruntime runtime needs the packages onnx and onnxruntime; "
                                  "pip install onnx onnxruntime, or set local_runtime = \"torch\"")
@@ -73,11 +74,9 @@ class ExportedGraph:
             for m, training in modes:
                 m.training = training
         options = ort.SessionOptions()
-        options.intra_op_num_threads = threads or torch.get_num_threads()
+        options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
         options.log_severity_level = 3  # warnings about unused initialisers are noise here
-        if os.environ.get("OMP_WAIT_POLICY", "").upper() == "PASSIVE":
-            options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.session = ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
         self.inputs, self.name = inputs, name
 
