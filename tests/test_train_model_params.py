@@ -33,6 +33,15 @@ def test_model_param_reaches_the_constructor_and_the_checkpoint(data_dir, tmp_pa
     assert config["width_mult"] == 0.25  # the quick profile's other kwargs are kept
 
 
+def test_image_size_model_params_set_the_size_frames_are_read_at(data_dir, tmp_path):
+    out = tmp_path / "gnm"
+    assert main(["train", "gnm", "--quick", "--epochs", "1", "--data", str(data_dir), "--out", str(out),
+                 "--model-param", "image_width=48", "--model-param", "image_height=36"]) == 0
+    epoch = json.loads((out / "latest.json").read_text())["checkpoint"]
+    config = json.loads((out / epoch / "config.json").read_text())["config"]
+    assert (config["image_width"], config["image_height"]) == (48, 36)  # not the profile's, silently
+
+
 def test_unknown_model_param_is_a_one_line_error_before_training(data_dir, tmp_path, capsys):
     out = tmp_path / "gnm"
     assert main(["train", "gnm", "--quick", "--data", str(data_dir), "--out", str(out),

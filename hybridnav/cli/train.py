@@ -52,7 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="constant, or cosine with a 5%% warm-up (default: the profile's)")
     p.add_argument("--model-param", type=key_value, action="append", metavar="KEY=VALUE",
                    help="a model constructor argument over the profile's (repeatable; TOML values, e.g. "
-                        "horizon=10); saved in the checkpoint's config")
+                        "horizon=10); saved in the checkpoint's config. image_width / image_height also set the "
+                        "size the frames are read at")
     p.add_argument("--restart", action="store_true", help="ignore a checkpoint in --out and train from scratch")
     p.set_defaults(func=_main)
 
@@ -76,9 +77,11 @@ def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
     from hybridnav.registry import create, get
     from hybridnav.train.local_data import HORIZON, LocalTrainingData, common_camera, read_trajectories, split_trajectories
 
-    width, height = profile.image_size
     factory = get("local_model", args.model)
     kwargs = _model_kwargs(args, profile, factory, f"local_model '{args.model}'")
+    given = dict(args.model_param or [])  # frames are read at the size the model is built for
+    width, height = (int(given.get("image_width", profile.image_size[0])),
+                     int(given.get("image_height", profile.image_size[1])))
     trajectories = read_trajectories(args.data, args.dataset, image_width=width, image_height=height)
     train, test = split_trajectories(args.data, trajectories, seed=args.seed)
     parameters = inspect.signature(factory).parameters
