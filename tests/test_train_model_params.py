@@ -23,22 +23,22 @@ def data_dir(tmp_path_factory) -> Path:
     return out
 
 
-def test_model_param_reaches_the_constructor_and_the_checkpoint(data_dir, tmp_path):
-    out = tmp_path / "gnm"
-    assert main(["train", "gnm", "--quick", "--epochs", "1", "--data", str(data_dir), "--out", str(out),
-                 "--model-param", "horizon=7", "--model-param", "alpha=0.25"]) == 0
+def trained_config(data_dir: Path, out: Path, *params: str) -> dict:
+    """The constructor config a one-epoch quick GNM run with these --model-param values saved."""
+    args = [a for param in params for a in ("--model-param", param)]
+    assert main(["train", "gnm", "--quick", "--epochs", "1", "--data", str(data_dir), "--out", str(out), *args]) == 0
     epoch = json.loads((out / "latest.json").read_text())["checkpoint"]
-    config = json.loads((out / epoch / "config.json").read_text())["config"]
+    return json.loads((out / epoch / "config.json").read_text())["config"]
+
+
+def test_model_param_reaches_the_constructor_and_the_checkpoint(data_dir, tmp_path):
+    config = trained_config(data_dir, tmp_path / "gnm", "horizon=7", "alpha=0.25")
     assert config["horizon"] == 7 and config["alpha"] == 0.25
     assert config["width_mult"] == 0.25  # the quick profile's other kwargs are kept
 
 
 def test_image_size_model_params_set_the_size_frames_are_read_at(data_dir, tmp_path):
-    out = tmp_path / "gnm"
-    assert main(["train", "gnm", "--quick", "--epochs", "1", "--data", str(data_dir), "--out", str(out),
-                 "--model-param", "image_width=48", "--model-param", "image_height=36"]) == 0
-    epoch = json.loads((out / "latest.json").read_text())["checkpoint"]
-    config = json.loads((out / epoch / "config.json").read_text())["config"]
+    config = trained_config(data_dir, tmp_path / "gnm", "image_width=48", "image_height=36")
     assert (config["image_width"], config["image_height"]) == (48, 36)  # not the profile's, silently
 
 
