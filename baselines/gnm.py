@@ -112,12 +112,8 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
             propose_frames(images, count, self.image_width, self.image_height, f"gnm.propose {name}", device)
             for name, images, count in (("context", context, self.context_size), ("current", current, 1),
                                         ("goal", goal, 1))])
-        was_training = self.training
-        if was_training:  # a train()/eval() round trip visits every submodule
-            self.eval()
-        distance, actions = self.run_part("forward", frames[:-1].reshape(1, -1, *frames.shape[-2:]), frames[-1:])
-        if was_training:
-            self.train()
+        with self.evaluating():
+            distance, actions = self.run_part("forward", frames[:-1].reshape(1, -1, *frames.shape[-2:]), frames[-1:])
         waypoints = actions.cpu().numpy().astype(np.float64)
         waypoints[..., :2] *= self.waypoint_spacing
         return Candidates(waypoints=waypoints, distance=distance.cpu().numpy().astype(np.float64),

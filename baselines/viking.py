@@ -127,21 +127,17 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
             raise HybridnavError(f"viking.propose: num_candidates must be >= 1, got {num_candidates}")
         device = next(self.parameters()).device
         cur = self._one_frame(current, device, "viking.propose current")
-        was_training = self.training
-        if was_training:  # a train()/eval() round trip visits every submodule
-            self.eval()
-        obs_feat = self.run_part("obs", cur).expand(num_candidates, -1)
-        if goal is None:
-            z = self.latent.prior(num_candidates, device=device)
-        else:
-            goal_t = self._one_frame(goal, device, "viking.propose goal")
-            _, mu, logvar = self.run_part("goal", torch.cat([cur, goal_t], dim=1))  # self.posterior, deployed
-            noise = torch.randn(num_candidates, mu.shape[1], device=device)
-            noise[0] = 0.0
-            z = mu + noise * torch.exp(0.5 * logvar)
-        distance, actions, offset = self.decode(obs_feat, z)
-        if was_training:
-            self.train()
+        with self.evaluating():
+            obs_feat = self.run_part("obs", cur).expand(num_candidates, -1)
+            if goal is None:
+                z = self.latent.prior(num_candidates, device=device)
+            else:
+                goal_t = self._one_frame(goal, device, "viking.propose goal")
+                _, mu, logvar = self.run_part("goal", torch.cat([cur, goal_t], dim=1))  # self.posterior, deployed
+                noise = torch.randn(num_candidates, mu.shape[1], device=device)
+                noise[0] = 0.0
+                z = mu + noise * torch.exp(0.5 * logvar)
+            distance, actions, offset = self.decode(obs_feat, z)
         waypoints = actions.cpu().numpy().astype(np.float64)
         waypoints[..., :2] *= self.waypoint_spacing
         return Candidates(waypoints=waypoints, distance=distance.cpu().numpy().astype(np.float64),

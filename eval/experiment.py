@@ -51,10 +51,8 @@ from typing import Any
 from hybridnav.config import ComponentSpec, check_finite, load_toml, parse_component, resolve_path
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.inputs import checkpoint_input, component_inputs, identity
-from hybridnav.interfaces import ExportablePlanner
-from hybridnav.models.export import onnxruntime_available
 from hybridnav.nav.config import STACK_KEYS, StackConfig
-from hybridnav.nav.stack import check_components
+from hybridnav.nav.stack import check_components, onnxruntime_problem, runtime_refusal
 from hybridnav.registry import get
 from hybridnav.schema import Schema, check_params, schema_of
 
@@ -367,12 +365,9 @@ def _agent(table: Any, where: str, base: Path) -> AgentSpec:
         if stack.local_runtime == "onnxruntime":  # refused here, not in every worker an hour in
             name = specs["local_model"].name
             local_class = get("local_model", name)
-            if not (isinstance(local_class, type) and issubclass(local_class, ExportablePlanner)):
-                raise HybridnavError(f"key 'local_runtime' is \"onnxruntime\" but local_model '{name}' cannot export "
-                                     "its decision step; set it to \"auto\" or \"torch\"")
-            if not onnxruntime_available():
-                raise HybridnavError("key 'local_runtime' is \"onnxruntime\" but the packages onnx and onnxruntime "
-                                     "are not installed; pip install onnx onnxruntime, or set it to \"auto\"")
+            problem = onnxruntime_problem(stack, local_class if isinstance(local_class, type) else object, name)
+            if problem:
+                raise runtime_refusal(problem)
         return AgentSpec(checkpoint=checkpoint, stack=stack, **specs, **rest)
     except HybridnavError as exc:
         raise HybridnavError(f"{where}: {exc}") from exc

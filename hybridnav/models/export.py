@@ -19,7 +19,8 @@ from __future__ import annotations
 import io
 import warnings
 from abc import abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -119,6 +120,19 @@ class ExportableModule(ExportablePlanner):
 
     def weights_changed(self) -> None:
         self._deployed = None
+
+    @contextmanager
+    def evaluating(self) -> Iterator[None]:
+        """Eval mode for one decision step, restored after it. A model already in eval mode skips the
+        train()/eval() round trip, which visits every submodule (a few ms per step)."""
+        was_training = self.training  # type: ignore[attr-defined]
+        if was_training:
+            self.eval()  # type: ignore[attr-defined]
+        try:
+            yield
+        finally:
+            if was_training:
+                self.train()
 
     def run_part(self, part: str, *inputs: torch.Tensor) -> Any:
         """Part `part` of the decision step on `inputs`, in the chosen runtime."""

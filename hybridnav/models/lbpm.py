@@ -404,10 +404,7 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
                 frames = torch.cat([obs, goal_frame])
         if generator is None and seed is not None:
             generator = torch.Generator(device=device).manual_seed(seed)
-        was_training = self.training
-        if was_training:  # a train()/eval() round trip visits every submodule, a few ms per step
-            self.eval()
-        try:
+        with self.evaluating():
             enc = self._cached(frames, keys)
             codes = torch.stack([e[0] for e in enc[:obs.shape[0]]])
             obs_emb = self.run_part("fuse", codes.flatten(0, 1).unsqueeze(0)).expand(num_candidates, -1)
@@ -425,8 +422,5 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
                 z = mu + eps * torch.exp(0.5 * logvar)
             distance, waypoints, gnss = self._decode(obs_emb, z)
             bev = enc[obs.shape[0] - 1][1]
-        finally:
-            if was_training:
-                self.train()
         return Candidates(waypoints=waypoints.double().cpu().numpy(), distance=distance.double().cpu().numpy(),
                           gnss_offset=gnss.double().cpu().numpy(), extras={"bev": bev.cpu().numpy().astype(np.float32)})

@@ -98,20 +98,31 @@ def cost_from_probability(prob: RasterMap, config: StackConfig) -> RasterMap:
     return inflate(cost, config.robot_radius_m) if config.robot_radius_m > 0 else cost
 
 
+def onnxruntime_problem(config: StackConfig, planner_type: type, name: str, on_cpu: bool = True) -> str | None:
+    """Why the onnxruntime runtime cannot run local planner `name` of `planner_type`, or None when it can.
+    Takes the type, so an experiment file is checked before any planner is built."""
+    return (f"local_model '{name}' cannot export its decision step" if not issubclass(planner_type, ExportablePlanner)
+            else "its weights are not on the CPU" if not on_cpu
+            else "local_precision is bf16, a torch autocast path" if config.local_precision == "bf16"
+            else "the packages onnx and onnxruntime are not installed (pip install onnx onnxruntime)"
+            if not onnxruntime_available() else None)
+
+
+def runtime_refusal(problem: str) -> HybridnavError:
+    return HybridnavError(f"key 'local_runtime' is \"onnxruntime\" but {problem}; set it to \"auto\" or \"torch\"")
+
+
 def decision_runtime(config: StackConfig, planner: LocalPlanner) -> str:
     """The runtime the decision step runs in; "auto" takes onnxruntime wherever it can run, and an explicit
     "onnxruntime" that cannot run is refused rather than quietly replaced."""
     if config.local_runtime == "torch":
         return "torch"
     on_cpu = not isinstance(planner, torch.nn.Module) or all(p.device.type == "cpu" for p in planner.parameters())
-    problem = ("the local planner cannot export its decision step" if not isinstance(planner, ExportablePlanner)
-               else "its weights are not on the CPU" if not on_cpu
-               else "local_precision is bf16, a torch autocast path" if config.local_precision == "bf16"
-               else "the packages onnx and onnxruntime are not installed" if not onnxruntime_available() else None)
+    problem = onnxruntime_problem(config, type(planner), type(planner).__name__, on_cpu)
     if problem is None:
         return "onnxruntime"
     if config.local_runtime == "onnxruntime":
-        raise HybridnavError(f"key 'local_runtime' is \"onnxruntime\" but {problem}; set it to \"auto\" or \"torch\"")
+        raise runtime_refusal(problem)
     return "torch"
 
 
