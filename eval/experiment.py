@@ -48,13 +48,17 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from hybridnav.config import ComponentSpec, check_finite, load_toml, parse_component, resolve_path
 from hybridnav.errors import HybridnavError
+from hybridnav.precision import check_bf16
 from hybridnav.eval.inputs import checkpoint_input, component_inputs, identity
 from hybridnav.nav.config import STACK_KEYS, StackConfig
 from hybridnav.nav.stack import check_components, onnxruntime_problem, runtime_refusal
 from hybridnav.registry import get
 from hybridnav.schema import Schema, check_params, schema_of
+from hybridnav.train.trainer import resolve_device
 
 # Straight-line start→goal bands of the paper's single-target exploration (Table II), in metres.
 DIFFICULTY_BANDS: dict[str, tuple[float, float]] = {"easy": (4.0, 10.0), "medium": (10.0, 20.0), "hard": (20.0, 30.0)}
@@ -368,6 +372,13 @@ def _agent(table: Any, where: str, base: Path) -> AgentSpec:
             problem = onnxruntime_problem(stack, local_class if isinstance(local_class, type) else object, name)
             if problem:
                 raise runtime_refusal(problem)
+        # bf16 without bf16 arithmetic is refused here, before an hour of emulated episodes (local models run on
+        # the CPU in the harness; the gbpm global model on its `device`)
+        if stack.local_precision == "bf16":
+            check_bf16(torch.device("cpu"), "key 'local_precision' = \"bf16\"")
+        glob = specs.get("global_model")
+        if glob is not None and glob.params.get("bf16") is True:
+            check_bf16(resolve_device(str(glob.params.get("device", "auto"))), "global_model: key 'bf16'")
         return AgentSpec(checkpoint=checkpoint, stack=stack, **specs, **rest)
     except HybridnavError as exc:
         raise HybridnavError(f"{where}: {exc}") from exc

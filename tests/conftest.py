@@ -26,3 +26,16 @@ def one_torch_thread() -> Iterator[None]:
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture
+def bf16_units(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Let bf16 settings run on a CPU without bf16 arithmetic (emulated, slow), so that their numerics are
+    tested on every machine; without this, hybridnav.precision refuses them there."""
+    monkeypatch.setattr("hybridnav.precision.native_bf16", lambda device: True)
+
+
+@pytest.fixture
+def no_bf16_units(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A machine without bf16 arithmetic, wherever the suite runs."""
+    monkeypatch.setattr("hybridnav.precision.native_bf16", lambda device: False)

@@ -180,7 +180,7 @@ def test_tiled_predict_any_size_constant_output():
 
 # ---------------------------------------------------------------------------------------------- global model
 
-def test_global_model_keeps_grid_and_validates(tmp_path):
+def test_global_model_keeps_grid_and_validates(tmp_path, bf16_units):
     torch.manual_seed(0)
     model = GBPM(base_width=4, depth=2)
     gm = GBPMGlobalModel.from_module(model, tile=32, overlap=8, device="cpu")

@@ -123,7 +123,7 @@ def test_mpc_steps_with_the_control_period():
     assert mpc.command(np.zeros(3), np.zeros(2), path).v > 0
 
 
-def test_bf16_local_precision_keeps_the_candidates_close_to_fp32():
+def test_bf16_local_precision_keeps_the_candidates_close_to_fp32(bf16_units):
     def candidates(precision: str) -> Candidates:
         torch.manual_seed(0)
         model = LBPM(context_size=2, width_mult=0.25, depth_mult=0.25, bev_channels=8, embed_dim=16, lift_channels=8,

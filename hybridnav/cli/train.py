@@ -101,12 +101,15 @@ def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
 def _main(args: argparse.Namespace) -> int:
     if args.model not in trainable():
         raise HybridnavError(f"unknown model '{args.model}' for `hybridnav train`; models: {', '.join(trainable())}")
-    from hybridnav.train.trainer import fit
+    from hybridnav.precision import check_bf16
+    from hybridnav.train.trainer import fit, resolve_device
 
     if args.quick and args.profile not in (None, "quick"):
         raise HybridnavError(f"--quick and --profile {args.profile} disagree; give one of them")
     profile = get_profile("quick" if args.quick else args.profile or "paper")
     settings = _settings(args, profile)
+    if args.bf16:  # refused before any data is read
+        check_bf16(resolve_device(args.device), "--bf16")
     if args.bf16 and not args.channels_last:
         print("--bf16: training in channels_last as well (bf16 alone was 0.83-0.90x fp32's speed here; docs/speed.md)")
     seed_everything(args.seed)

@@ -25,6 +25,7 @@ from torch import nn
 
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import GlobalModel
+from hybridnav.precision import check_bf16
 from hybridnav.progress import bar
 from hybridnav.train.checkpoint import load_model
 from hybridnav.train.trainer import resolve_device
@@ -253,6 +254,8 @@ class GBPMGlobalModel(GlobalModel):
         if batch_size < 1:
             raise HybridnavError(f"global_model 'gbpm': key 'batch_size' must be ≥ 1, got {batch_size}")
         self.device = resolve_device(device)
+        if bf16:
+            check_bf16(self.device, "global_model 'gbpm': key 'bf16' (gbpm predict --bf16)")
         self.model = model.to(self.device).eval()
         if bf16:
             self.model.to(memory_format=torch.channels_last)

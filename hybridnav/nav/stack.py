@@ -35,6 +35,7 @@ from hybridnav.nav.frames import EPS, FrameHistory, image_tensor
 from hybridnav.nav.goals import GoalTracker
 from hybridnav.nav.privileged import PrivilegedInputs, PrivilegedObserver
 from hybridnav.planners.costmap import CostField, CostTransform, inflate
+from hybridnav.precision import check_bf16
 from hybridnav.types import CameraModel, Candidates, Command, GeoReference, Observation, RasterMap, Route
 
 NO_ROUTE_RETRY_S = 2.0  # while the planner finds no route, ask again this often
@@ -142,6 +143,7 @@ class NavigationStack:
         self.bf16 = self.config.local_precision == "bf16" and isinstance(local_planner, torch.nn.Module)
         self.autocast_device = "cpu"
         if self.bf16:
+            check_bf16(next(local_planner.parameters()).device, "key 'local_precision' = \"bf16\"")
             local_planner.to(memory_format=torch.channels_last)  # what oneDNN's bf16 convolutions want
             self.autocast_device = next(local_planner.parameters()).device.type
         size = local_planner.image_size

@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.precision import check_bf16
 from hybridnav.interfaces import require_learned
 from hybridnav.progress import bar
 from hybridnav.train.checkpoint import (
@@ -163,6 +164,8 @@ def fit(model: nn.Module, data: TrainingData, out_dir: str | Path, *, model_name
     if kind == "local_model":
         require_learned(model, model_name, "`hybridnav train`")
     dev = resolve_device(device)
+    if bf16:
+        check_bf16(dev, "bf16 training (--bf16)")
     if dev.type == "cuda":
         torch.backends.cudnn.deterministic = True
         torch.backends.cudnn.benchmark = False
