@@ -35,6 +35,7 @@ import torch
 from hybridnav.models.lbpm import LBPM
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.stack import decision_runtime
+from hybridnav.precision import native_bf16
 from hybridnav.train.checkpoint import load_model
 
 
@@ -112,12 +113,15 @@ def main() -> None:
     model.clear_cache()
     rows.append(("LBPM cached, torch eager (ids)", median_ms(cached, args.steps)))
     reference = [fresh_cached(i) for i in range(4)]  # eager fp32: what the other settings are compared with
-    # bf16 as the stack runs it (local_precision = "bf16"): autocast, weights in channels_last, torch runtime
+    # bf16 as the stack runs it (local_precision = "bf16"): autocast, weights in channels_last, torch runtime.
+    # Without bf16 instructions the stack refuses it; the rows then time the emulation, over fewer steps.
+    native = native_bf16(torch.device("cpu"))
+    refused, bf16_steps = ("", args.steps) if native else (", refused here", min(args.steps, 5))
     model.to(memory_format=torch.channels_last)
     with torch.autocast("cpu", dtype=torch.bfloat16):
         model.clear_cache()
-        rows.append(("LBPM cached, bf16 torch (ids)", median_ms(cached, args.steps)))
-        rows.append(("LBPM cold, bf16 torch", median_ms(cold, args.steps)))
+        rows.append((f"LBPM cached, bf16 torch (ids){refused}", median_ms(cached, bf16_steps)))
+        rows.append((f"LBPM cold, bf16 torch{refused}", median_ms(cold, bf16_steps)))
         low = [fresh_cached(i) for i in range(4)]
     try:
         from hybridnav.baselines.gnm import GNM

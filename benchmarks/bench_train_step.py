@@ -6,6 +6,9 @@ for the published sizes at 128×96). The batch has the shared-frame layout Sampl
 profile's neighbour runs, so per-frame encoders (LBPM, ViKiNG) see as many distinct frames as in training.
 
     OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_train_step.py --models gnm viking lbpm --steps 4
+
+On a CPU without bf16 instructions, where `--bf16` is refused (hybridnav.precision), the bf16 rows still
+time the emulation, so the refusal's reason stays measured, and say "refused here".
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import time
 
 import torch
 
+from hybridnav.precision import native_bf16
 from hybridnav.registry import create
 from hybridnav.train.profiles import get_profile
 from hybridnav.train.trainer import autocast_context, to_device
@@ -78,16 +82,22 @@ def main() -> None:
     width, height = profile.image_size
     print(f"profile {profile.name}: batch {profile.batch_size}, {width}x{height}, neighbour runs of "
           f"{profile.neighbour_run}, {args.threads} threads, median of {args.steps} steps")
+    native = native_bf16(torch.device("cpu"))
+    if not native:
+        print("this CPU has no bf16 instructions (AVX512-BF16 or AMX): `hybridnav train --bf16` refuses to run here; "
+              "the bf16 rows time the emulation it refuses (1 step after the warm-up)")
     for name in args.models:
         kwargs = profile.model_kwargs(name)  # the cpu profile's include its 64×48 frame size
         horizon = int(kwargs.get("horizon", 5))
         batch = shared_frame_batch(profile.batch_size, width, height, horizon, profile.neighbour_run)
         ref = None
         for label, bf16, channels_last in SETTINGS:
-            seconds = median_step_s(name, kwargs, batch, args.steps, bf16, channels_last)
+            steps = args.steps if native or not bf16 else 1
+            seconds = median_step_s(name, kwargs, batch, steps, bf16, channels_last)
             ref = ref or seconds
+            refused = ", refused here" if bf16 and not native else ""
             print(f"{name:8s} {label:22s} {profile.batch_size / seconds:7.1f} samples/s  ({seconds:5.2f} s/step, "
-                  f"{ref / seconds:4.2f}x fp32)")
+                  f"{ref / seconds:4.2f}x fp32{refused})")
 
 
 if __name__ == "__main__":

@@ -45,9 +45,12 @@ class EpisodeRecorder:
         self.rec.save(str(path))
         self.trail: list[np.ndarray] = []
         self.prob_map: RasterMap | None = None
+        self.planner: Any = None
 
     def episode_start(self, world: Any, stack: Any, plan: Any) -> None:
         rr, rec = self.rr, self.rec
+        self.planner = stack.local_planner
+        self.planner.recording_extras = True  # the BEV features logged below
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log("world/goals", rr.Points3D(_xyz(plan.goals), radii=0.4, colors=[255, 200, 0]), static=True)
         self.prob_map = stack.prob_map
@@ -90,5 +93,7 @@ class EpisodeRecorder:
             rec.log("maps/gbpm/chosen", rr.LineStrips2D([self._pixels(decision.path)], colors=[60, 230, 60]))
 
     def close(self) -> None:
+        if self.planner is not None:
+            self.planner.recording_extras = False
         self.rec.flush()
         self.rec.disconnect()

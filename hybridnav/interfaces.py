@@ -102,6 +102,10 @@ class LocalPlanner(ABC):
     """
 
     context_size: int = 0
+    recording_extras: bool = False
+    """True while an episode is recorded (the episode recorder sets it). Candidates.extras only feed
+    recordings, so a planner may skip computing them otherwise: LBPM's BEV energy image needs the
+    100×100 grid its decision step no longer builds."""
 
     @property
     def image_size(self) -> tuple[int, int] | None:

@@ -7,12 +7,13 @@ import math
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from hybridnav.bev.grid import (
     BEVGrid, DepthBins, feature_camera, frustum_points, level_camera_to_robot, project_to_pixels,
 )
 from hybridnav.bev.lift import depth_loss, depth_targets
-from hybridnav.bev.pooling import bev_pool, bev_pool_naive, pool_plan
+from hybridnav.bev.pooling import bev_pool, bev_pool_naive, patch_plan, pool_patchify, pool_plan
 from hybridnav.data.recon import RECON_CAMERA
 from hybridnav.errors import HybridnavError
 from hybridnav.types import CameraModel
@@ -169,3 +170,20 @@ def test_depth_targets_take_nearest_valid_depth_per_patch() -> None:
     all_nan = torch.full((1, 4, 4), float("nan"))
     empty = depth_loss(logits.requires_grad_(), all_nan, DepthBins(), 2)
     assert float(empty.detach()) == 0.0 and empty.requires_grad
+
+
+def test_pooling_through_a_patchify_kernel_equals_pooling_then_convolving() -> None:
+    """The decision step's pool_patchify is conv2d(bev_pool(·), W, stride 4): same values, batched frames too."""
+    grid, bins = BEVGrid(), DepthBins()
+    gen = torch.Generator().manual_seed(5)
+    depth = torch.rand(3, bins.count, 12, 16, generator=gen, dtype=torch.float64).softmax(1)
+    feat = torch.randn(3, 6, 12, 16, generator=gen, dtype=torch.float64)
+    weight = torch.randn(7, 6, 4, 4, generator=gen, dtype=torch.float64)
+    plan = pool_plan([CAM], grid, bins)
+    expected = F.conv2d(bev_pool(depth.unsqueeze(1), feat.unsqueeze(1), plan), weight, stride=4)
+    fused = pool_patchify(depth, feat, weight, patch_plan(plan, 4))
+    assert fused.shape == expected.shape == (3, 7, 25, 25)
+    assert float(expected.abs().sum()) > 0 and bool((expected == 0).any())  # some patches see no point
+    torch.testing.assert_close(fused, expected, rtol=1e-10, atol=1e-12)
+    with pytest.raises(HybridnavError, match="patches"):
+        patch_plan(plan, 3)

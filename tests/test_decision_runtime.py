@@ -30,6 +30,7 @@ def trained(goal_encoder: str = "stacked", steps: int = 3) -> LBPM:
     """A tiny LBPM a few steps away from init, so BatchNorm statistics and GroupNorm scales are not trivial."""
     torch.manual_seed(0)
     model = LBPM(**{**TINY, "goal_encoder": goal_encoder})
+    model.recording_extras = True  # candidates and the recorded BEV summary are compared
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     for seed in range(steps):
         loss, _ = model.loss(make_batch(seed=seed))

@@ -73,6 +73,9 @@ def test_loss_predict_and_propose_shapes() -> None:
     model.eval()
     assert model.predict_distance(batch).shape == (3,)
     frames = batch["frames"]
+    assert "bev" not in model.propose(frames[:3], frames[3], frames[-1], 5, seed=0).extras  # recordings only
+    model.clear_cache()
+    model.recording_extras = True
     cands = model.propose(frames[:3], frames[3], frames[-1], 5, seed=0)
     assert isinstance(cands, Candidates) and len(cands) == 5
     assert cands.waypoints.shape == (5, 4, 4) and cands.distance.shape == (5,) and cands.gnss_offset.shape == (5, 2)
@@ -123,6 +126,7 @@ def test_exploration_candidates_are_distinct_and_seeded() -> None:
 
 def test_feature_cache_reencodes_only_new_frames_and_changes_nothing() -> None:
     model = tiny().eval()
+    model.recording_extras = True  # the BEV summary is cached and compared too
     frames = make_batch(samples=4)["frames"]
     goal = frames[-1]
     model.propose(frames[0:3], frames[3], goal, 4, seed=0, frame_ids=[0, 1, 2, 3], goal_id="g")
@@ -235,5 +239,6 @@ def test_default_lbpm_runs_at_the_paper_size() -> None:
     loss, _ = model.loss(batch)
     loss.backward()
     assert torch.isfinite(loss)
-    cands = model.eval().propose(frames[:5], frames[5], frames[7], 8, seed=0)
+    model.eval().recording_extras = True
+    cands = model.propose(frames[:5], frames[5], frames[7], 8, seed=0)
     assert cands.waypoints.shape == (8, 5, 4) and cands.extras["bev"].shape == (100, 100)

@@ -156,6 +156,54 @@ def bev_pool(depth: torch.Tensor, feat: torch.Tensor, plan: PoolPlan) -> torch.T
     return out.view(batch, plan.grid.nx, plan.grid.ny, channels).permute(0, 3, 1, 2)
 
 
+@dataclass(frozen=True)
+class PatchPlan:
+    """A one-camera PoolPlan regrouped by stride×stride patch of cells, for `pool_patchify`."""
+
+    ranks_depth: torch.Tensor  # (M,) depth entry of each kept point; points sorted by patch
+    rows: torch.Tensor  # (M,) row pixel·stride² + (the cell's place in its patch) of the projected table
+    patch_offsets: torch.Tensor  # (patches,) first point of each patch
+    num_feat: int
+    stride: int
+    shape: tuple[int, int]  # patches along NX, NY
+
+
+def patch_plan(plan: PoolPlan, stride: int) -> PatchPlan:
+    """`plan`'s points grouped by the stride×stride patch their cell lies in (one camera)."""
+    nx, ny = plan.grid.nx, plan.grid.ny
+    if nx % stride or ny % stride:
+        raise HybridnavError(f"patch_plan: a {nx}×{ny} grid does not split into {stride}×{stride} patches")
+    i, j = plan.ranks_bev // ny, plan.ranks_bev % ny
+    patch = (i // stride) * (ny // stride) + j // stride
+    order = torch.argsort(patch, stable=True)
+    rows = plan.ranks_feat * stride * stride + (i % stride) * stride + j % stride
+    patches = (nx // stride) * (ny // stride)
+    return PatchPlan(plan.ranks_depth[order], rows[order], _offsets(patch[order].numpy(), patches), plan.num_feat,
+                     stride, (nx // stride, ny // stride))
+
+
+def pool_patchify(depth: torch.Tensor, feat: torch.Tensor, weight: torch.Tensor, plan: PatchPlan) -> torch.Tensor:
+    """conv2d(bev_pool(depth, feat), weight, stride=s) for a bias-free s×s patchify kernel, without the BEV grid.
+
+    Why: the convolution is linear, so it commutes with the pooling's weighted sums. Each feature pixel is
+    projected once per place in a patch (pixels · s² · C · O multiply-adds: 12.6 M for LBPM at 128×96, where
+    the convolution over the 100×100 grid, half of whose patches no frustum point reaches, takes 41 M), and
+    the segment sum then adds projected rows into patches instead of feature rows into cells. Equal to the
+    two-step result up to float summation order. depth (n, D, h, w) probabilities, feat (n, C, h, w),
+    weight (O, C, s, s) → (n, O, NX/s, NY/s). Deployment only: no backward pass is written for it.
+    """
+    n, _, h, w = depth.shape
+    channels, out, s = feat.shape[1], weight.shape[0], plan.stride
+    with torch.autocast(device_type=depth.device.type, enabled=False):
+        dtype = torch.float32 if depth.dtype in (torch.float16, torch.bfloat16) else depth.dtype
+        pixels = feat.to(dtype).permute(0, 2, 3, 1).reshape(n * h * w, channels)
+        table = (pixels @ weight.to(dtype).permute(1, 2, 3, 0).reshape(channels, s * s * out)).view(-1, out)
+        weights = depth.reshape(n, -1).to(dtype).index_select(1, plan.ranks_depth)
+        idx, off = _batched(plan.rows, plan.patch_offsets, plan.num_feat * s * s, plan.rows.numel(), n)
+        pooled = F.embedding_bag(idx, table, off, mode="sum", per_sample_weights=weights.reshape(-1))
+    return pooled.view(n, *plan.shape, out).permute(0, 3, 1, 2)
+
+
 def bev_pool_naive(depth: torch.Tensor, feat: torch.Tensor, cameras: Sequence[CameraModel], grid: BEVGrid,
                    bins: DepthBins) -> torch.Tensor:
     """LSS reference: geometry per call, D×C frustum, ranks, argsort, cumsum trick."""

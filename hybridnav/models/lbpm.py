@@ -28,9 +28,12 @@ by gnss_scale, so every term is O(1); the GNSS term skips negatives, whose goal 
 trajectory.
 
 Deployment cache: everything computed from ONE frame (the per-frame BEV stem output, its BEV
-summary, and for the "pooled" and "bev" goal encoders the goal's code) is kept in an LRU keyed by the
-caller's frame id, or by a digest of the image bytes when no id is given. A step with a sliding
-context window and a fixed goal then runs the trunk, lift and pooling on the new frame only.
+summary while an episode is recorded, and for the "pooled" and "bev" goal encoders the goal's code) is
+kept in an LRU keyed by the caller's frame id, or by a digest of the image bytes when no id is given. A
+step with a sliding context window and a fixed goal then runs the trunk, lift and pooling on the new
+frame only. The decision step pools straight into the stem's 4×4 patches (pool_patchify: the patchify
+convolution folded into the pooling, equal up to float summation order), so it never builds the 100×100
+grid; only the recorded BEV summary needs that grid, and it is computed only while `recording_extras`.
 
 Deployment runtime (`set_runtime`): "torch" runs the decision step in eager PyTorch; "onnxruntime"
 runs its convolutional parts (trunk and lift, BEV stem, fusion convolutions, goal encoder) as
@@ -53,7 +56,7 @@ from torch import nn
 
 from hybridnav.bev.grid import BEVGrid, DepthBins, feature_camera
 from hybridnav.bev.lift import NORMS, LiftHead, conv_bn_act, depth_loss
-from hybridnav.bev.pooling import PoolPlan, bev_pool, pool_plan
+from hybridnav.bev.pooling import PatchPlan, PoolPlan, bev_pool, patch_plan, pool_patchify, pool_plan
 from hybridnav.camera import FrontCameraSpec
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel, LocalScene
@@ -98,17 +101,6 @@ class FrameEncoder(nn.Module):
         return logits, context, feats[-1].mean(dim=(2, 3))
 
 
-class ChannelsLastInput(nn.Module):
-    """`module` fed (n, H, W, C): BEV pooling writes that layout, so the runtime gets it without a copy."""
-
-    def __init__(self, module: nn.Module) -> None:
-        super().__init__()
-        self.module = module
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.module(x.permute(0, 3, 1, 2))
-
-
 class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
     """Local BEV planning model (Dual-BEV Nav, section III-A)."""
 
@@ -151,6 +143,7 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
         self._config["camera"] = self.camera.to_dict()  # checkpoints keep the geometry they were trained with
         self.feature_camera = feature_camera(self.camera, image_width, image_height, LIFT_STRIDE)
         self._plans: dict[str, PoolPlan] = {"cpu": pool_plan([self.feature_camera], self.grid, self.bins)}
+        self._patch_plans: dict[str, PatchPlan] = {}
 
         self.trunk = EfficientNetTrunk(width_mult, depth_mult, drop_path_rate)
         if trunk_weights:
@@ -171,7 +164,7 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
         self.posterior = GaussianLatent(2 * embed_dim, latent_dim)
         self.decoder = nn.Sequential(nn.Linear(embed_dim + latent_dim, 256), nn.SiLU(), nn.Linear(256, 256), nn.SiLU())
         self.head = nn.Linear(256, 1 + 4 * horizon + 2)
-        self._cache: OrderedDict[tuple[str, Hashable], tuple[torch.Tensor, ...]] = OrderedDict()
+        self._cache: OrderedDict[tuple[str, Hashable], tuple[torch.Tensor | None, ...]] = OrderedDict()
         self.cache_size = cache_size
         self.cache_stats = {"hits": 0, "misses": 0}
 
@@ -192,6 +185,12 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
         if key not in self._plans:
             self._plans[key] = self._plans["cpu"].to(device)
         return self._plans[key]
+
+    def _patch_plan(self, device: torch.device) -> PatchPlan:
+        key = str(device)
+        if key not in self._patch_plans:
+            self._patch_plans[key] = patch_plan(self._plan(device), STEM_STRIDE)
+        return self._patch_plans[key]
 
     # ----- per-frame encoders -----
     def _pool(self, logits: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
@@ -318,10 +317,11 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
     # ----- deployment -----
     def deploy_parts(self) -> dict[str, tuple[nn.Module, nn.Module | None]]:
         """The tails: small linear layers, and the fusion's adaptive pooling of a 7×7 map to 4×4, which ONNX
-        cannot express (4 does not divide 7)."""
+        cannot express (4 does not divide 7). The stem's patchify convolution is not a part: the decision
+        step folds it into the pooling (pool_patchify), and "stem" is the rest of the stem."""
         split = len(self.fuse) - 4  # bev_fusion: its convolutions, then pool, flatten, linear, SiLU
         parts: dict[str, tuple[nn.Module, nn.Module | None]] = {
-            "frame": (FrameEncoder(self.trunk, self.lift), None), "stem": (ChannelsLastInput(self.bev_stem), None),
+            "frame": (FrameEncoder(self.trunk, self.lift), None), "stem": (self.bev_stem[1:], None),
             "fuse": (self.fuse[:split], self.fuse[split:])}
         if self.goal_encoder == "stacked":
             parts["goal"] = (self.goal_net[0], self.goal_net[1:])
@@ -332,26 +332,29 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
     def deploy_examples(self) -> dict[str, tuple[torch.Tensor, ...]]:
         c, n = self.bev_stem[0].in_channels, self.grid.nx // STEM_STRIDE
         return {"frame": (torch.zeros(1, 3, self.image_height, self.image_width),),
-                "stem": (torch.zeros(1, self.grid.nx, self.grid.ny, c),),
+                "stem": (torch.zeros(1, c, n, n),),
                 "fuse": (torch.zeros(1, (self.context_size + 1) * c, n, n),),
                 "goal": (torch.zeros(1, 6, self.image_height, self.image_width) if self.goal_encoder == "stacked"
                          else torch.zeros(1, 2 * c, n, n),)}
 
-    def _cached(self, frames: torch.Tensor, keys: list[tuple[str, Hashable]]) -> list[tuple[torch.Tensor, ...]]:
+    def _cached(self, frames: torch.Tensor, keys: list[tuple[str, Hashable]]) -> list[tuple[torch.Tensor | None, ...]]:
         """Per-frame encodings, running the trunk (and lift for 'obs' keys) only on frames not seen before."""
         missing = [i for i, k in enumerate(keys) if k not in self._cache]
         self.cache_stats["hits"] += len(keys) - len(missing)
         self.cache_stats["misses"] += len(missing)
-        fresh: dict[int, tuple[torch.Tensor, ...]] = {}
+        fresh: dict[int, tuple[torch.Tensor | None, ...]] = {}
         if missing:
             logits, context, pooled = self.run_part("frame", frames[missing])
             obs_rows = [r for r, i in enumerate(missing) if keys[i][0] == "obs"]
             if obs_rows:
-                bev = self._pool(logits[obs_rows], context[obs_rows])
-                codes = self.run_part("stem", bev.permute(0, 2, 3, 1))
-                summary = bev.float().norm(dim=1)  # (n, NX, NY): where the lift put feature energy
+                patches = pool_patchify(logits[obs_rows].softmax(dim=1), context[obs_rows], self.bev_stem[0].weight,
+                                        self._patch_plan(logits.device))
+                codes = self.run_part("stem", patches)
+                # (n, NX, NY): where the lift put feature energy, for recordings only (it needs the BEV grid)
+                summary = (self._pool(logits[obs_rows], context[obs_rows]).float().norm(dim=1)
+                           if self.recording_extras else None)
                 for n, r in enumerate(obs_rows):
-                    fresh[missing[r]] = (codes[n], summary[n])
+                    fresh[missing[r]] = (codes[n], None if summary is None else summary[n])
             for r, i in enumerate(missing):
                 if keys[i][0] == "goal":
                     fresh[i] = (pooled[r],)
@@ -423,4 +426,5 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
             distance, waypoints, gnss = self._decode(obs_emb, z)
             bev = enc[obs.shape[0] - 1][1]
         return Candidates(waypoints=waypoints.double().cpu().numpy(), distance=distance.double().cpu().numpy(),
-                          gnss_offset=gnss.double().cpu().numpy(), extras={"bev": bev.cpu().numpy().astype(np.float32)})
+                          gnss_offset=gnss.double().cpu().numpy(),
+                          extras={} if bev is None else {"bev": bev.cpu().numpy().astype(np.float32)})
