@@ -81,5 +81,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     pr.add_argument("--overlap", type=int, default=64, help="overlap between tiles in pixels, blended")
     pr.add_argument("--batch-size", type=int, default=4, help="tiles per forward pass")
     pr.add_argument("--device", default="auto", help="auto, cpu or cuda")
-    pr.add_argument("--bf16", action="store_true", help="bf16 autocast + channels_last (faster on CPUs with AMX)")
+    pr.add_argument("--bf16", action="store_true", help="bf16 autocast + channels_last (faster on CPUs with AMX; refused on a CPU without bf16 instructions)")
     pr.set_defaults(func=run_predict)

@@ -42,8 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="auto", help="auto (CUDA when available), cpu or cuda")
     p.add_argument("--dataset", choices=["recon-hdf5", "generated", "visualnav"], default=None,
                    help="dataset format of --data (default: detected); local models only")
-    p.add_argument("--bf16", action="store_true", help="bf16 autocast, with channels_last (1.2-2.5x faster at the paper's "
-                   "sizes on an AMX CPU, no gain at the cpu profile's; lower precision; docs/speed.md)")
+    p.add_argument("--bf16", action="store_true", help="bf16 autocast, with channels_last (1.2-2.5x faster at the "
+                   "paper's sizes on an AMX CPU, no gain at the cpu profile's; refused on a CPU without bf16 "
+                   "instructions; lower precision; docs/speed.md)")
     p.add_argument("--channels-last", action="store_true", help="channels_last memory format (implied by --bf16)")
     p.add_argument("--neighbour-run", type=int, default=None, metavar="N",
                    help="local models: shuffle runs of N consecutive samples so batches share context frames "

@@ -226,8 +226,9 @@ class GBPMGlobalModel(GlobalModel):
     """The `gbpm` global model: a trained GBPM checkpoint run tile by tile over the overhead map.
 
     Episodes in one world share the overhead map, so the last prediction is cached by content.
-    bf16 runs the U-Net under bf16 autocast in channels_last (about 2x faster on this CPU's
-    AMX, probabilities within ~1e-3 of fp32; benchmarks/bench_gbpm.py).
+    bf16 runs the U-Net under bf16 autocast in channels_last (about 2x faster on an AMX CPU,
+    probabilities within ~1e-3 of fp32; benchmarks/bench_gbpm.py); it is refused on a device without
+    bf16 arithmetic (hybridnav.precision).
     """
 
     def __init__(self, checkpoint: str | Path = "", tile: int = 256, overlap: int = 64, device: str = "auto",

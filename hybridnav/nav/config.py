@@ -38,8 +38,9 @@ class StackConfig:
     robot_radius_m: float = 0.3
     """Cells this close to a lethal cell are lethal too (cost-map inflation); 0 disables it."""
     local_precision: str = "fp32"
-    """"bf16" runs a torch local model's decision step under bf16 autocast in channels_last (CPU AMX, CUDA):
-    faster where the hardware has bf16 units, candidates within about 1 cm of fp32 (docs/speed.md)."""
+    """"bf16" runs a torch local model's decision step under bf16 autocast in channels_last (CPU AMX, CUDA),
+    candidates within about 1 cm of fp32. Refused on a CPU without bf16 instructions (AVX512-BF16 or AMX),
+    where it ran 10x slower than fp32 (docs/speed.md)."""
     local_runtime: str = "auto"
     """What runs the local planner's decision step: "torch" (eager), "onnxruntime" (its convolutions as exported
     ONNX graphs, CPU, fp32: LBPM's step 2-3x faster, GNM's and ViKiNG's 3-10x, candidates within 1e-5 m,
