@@ -8,7 +8,9 @@ onnxruntime for LBPM on a CPU) and in eager torch:
   context frame leaves, the goal stays), frames keyed by their timestamp ids;
 - cached, pixel digest: the same, but without ids, so frames are keyed by hashing their pixels.
 GNM (hybridnav.baselines.gnm:GNM) is timed on the same frames in eager torch (`GNM step`, the yardstick the
-ratios use) and in the runtime the stack picks for it.
+ratios use) and in the runtime the stack picks for it. The yardstick and the cached LBPM step are timed
+step by step in turn, so a busy spell on a shared CPU lands on both; the median of the per-step ratios is
+printed too.
 
     .venv/bin/python benchmarks/bench_inference.py [--steps 30] [--threads 1] [--checkpoint runs/cpu/lbpm --gnm-checkpoint runs/cpu/gnm]
 
@@ -32,6 +34,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from hybridnav.baselines.gnm import GNM
 from hybridnav.models.lbpm import LBPM
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.stack import decision_runtime
@@ -48,6 +51,22 @@ def median_ms(step: Callable[[int], object], steps: int, warmup: int = 3) -> flo
         step(i)
         times.append(time.perf_counter() - start)
     return statistics.median(times) * 1e3
+
+
+def interleaved_ms(first: Callable[[int], object], second: Callable[[int], object], steps: int,
+                   warmup: int = 3) -> tuple[float, float, float]:
+    """Medians of two steps timed alternately, and the median of their per-step ratio: on a shared CPU both
+    then see the same load, where timing one after the other lets a busy spell land on either alone."""
+    for i in range(warmup):
+        first(i), second(i)
+    a, b = [], []
+    for i in range(warmup, warmup + steps):
+        for step, times in ((first, a), (second, b)):
+            start = time.perf_counter()
+            step(i)
+            times.append(time.perf_counter() - start)
+    return (statistics.median(a) * 1e3, statistics.median(b) * 1e3,
+            statistics.median(x / y for x, y in zip(a, b)))
 
 
 def largest_gaps(reference: list, other: list) -> tuple[float, float]:
@@ -97,6 +116,13 @@ def main() -> None:
             model.clear_cache()
         return cached(i)
 
+    gnm = (load_model(args.gnm_checkpoint) if args.gnm_checkpoint else
+           GNM(context_size=p, image_width=model.image_width, image_height=model.image_height)).eval()
+
+    def gnm_step(i: int) -> object:
+        context, current, _ = window(i)
+        return gnm.propose(context, current, goal, k)
+
     rows = []
     start = time.perf_counter()
     model.set_runtime(decision_runtime(StackConfig(), model))
@@ -104,7 +130,8 @@ def main() -> None:
     runtime = model.runtime
     rows.append((f"LBPM cold ({p + 1} frames encoded)", median_ms(cold, args.steps)))
     model.clear_cache()
-    rows.append(("LBPM cached (1 new frame, ids)", median_ms(cached, args.steps)))
+    cached_ms, gnm_ms, paired = interleaved_ms(cached, gnm_step, args.steps)  # the ratio the target is on
+    rows.append(("LBPM cached (1 new frame, ids)", cached_ms))
     model.clear_cache()
     rows.append(("LBPM cached (1 new frame, pixel digest)", median_ms(digest, args.steps)))
     deployed = [fresh_cached(i) for i in range(4)]
@@ -123,24 +150,10 @@ def main() -> None:
         rows.append((f"LBPM cached, bf16 torch (ids){refused}", median_ms(cached, bf16_steps)))
         rows.append((f"LBPM cold, bf16 torch{refused}", median_ms(cold, bf16_steps)))
         low = [fresh_cached(i) for i in range(4)]
-    try:
-        from hybridnav.baselines.gnm import GNM
-    except ImportError as exc:
-        print(f"GNM not importable ({exc}); LBPM figures only")
-        gnm_ms = None
-    else:
-        gnm = (load_model(args.gnm_checkpoint) if args.gnm_checkpoint else
-               GNM(context_size=p, image_width=model.image_width, image_height=model.image_height)).eval()
-
-        def gnm_step(i: int) -> object:
-            context, current, _ = window(i)
-            return gnm.propose(context, current, goal, k)
-
-        gnm_ms = median_ms(gnm_step, args.steps)
-        rows.append(("GNM step (stacked frames, 1 candidate)", gnm_ms))
-        gnm.set_runtime(decision_runtime(StackConfig(), gnm))
-        if gnm.runtime != "torch":
-            rows.append((f"GNM step, {gnm.runtime} (as the stack runs it)", median_ms(gnm_step, args.steps)))
+    rows.append(("GNM step (stacked frames, 1 candidate)", gnm_ms))
+    gnm.set_runtime(decision_runtime(StackConfig(), gnm))
+    if gnm.runtime != "torch":
+        rows.append((f"GNM step, {gnm.runtime} (as the stack runs it)", median_ms(gnm_step, args.steps)))
     ref = rows[0][1]
     size = f"{args.checkpoint}, trained" if args.checkpoint else "default size, random init"
     print(f"LBPM {size} ({sum(q.numel() for q in model.parameters()) / 1e6:.2f} M params, "
@@ -153,13 +166,14 @@ def main() -> None:
         end, distance = largest_gaps(reference, other)
         print(f"{name} against eager fp32 on the same steps: end points within {end:.1e} m, temporal distance "
               f"within {distance:.1e} steps")
-    if gnm_ms:
-        for name, ms in rows:
-            if name.startswith("LBPM cached") and "digest" not in name:
-                print(f"{name} / GNM step: {ms / gnm_ms:.2f} (target <= 0.35)")
-        same = dict(rows).get(f"GNM step, {runtime} (as the stack runs it)")
-        if same:
-            print(f"LBPM cached / GNM step, both in {runtime}: {dict(rows)['LBPM cached (1 new frame, ids)'] / same:.2f}")
+    for name, ms in rows:
+        if name.startswith("LBPM cached") and "digest" not in name:
+            print(f"{name} / GNM step: {ms / gnm_ms:.2f} (target <= 0.35)")
+    print(f"LBPM cached (1 new frame, ids) / GNM step, median of the {args.steps} interleaved steps' ratios: "
+          f"{paired:.2f}")
+    same = dict(rows).get(f"GNM step, {runtime} (as the stack runs it)")
+    if same:
+        print(f"LBPM cached / GNM step, both in {runtime}: {cached_ms / same:.2f}")
 
 
 if __name__ == "__main__":
