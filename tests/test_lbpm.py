@@ -242,3 +242,23 @@ def test_default_lbpm_runs_at_the_paper_size() -> None:
     model.eval().recording_extras = True
     cands = model.propose(frames[:5], frames[5], frames[7], 8, seed=0)
     assert cands.waypoints.shape == (8, 5, 4) and cands.extras["bev"].shape == (100, 100)
+
+
+def test_the_bev_summary_is_built_while_an_episode_is_recorded(tmp_path: Path) -> None:
+    """The recorder turns recording_extras on for its episode and off after it; LBPM builds the 100×100
+    BEV energy image only while it is on (the decision step itself never builds the grid)."""
+    from types import SimpleNamespace
+
+    from hybridnav.eval.recording import EpisodeRecorder
+
+    model = tiny().eval()
+    frames = make_batch(samples=4)["frames"]
+    assert not model.recording_extras and "bev" not in model.propose(frames[:3], frames[3], None, 2, seed=0).extras
+    recorder = EpisodeRecorder(tmp_path / "episode.rrd", "test")
+    recorder.episode_start(None, SimpleNamespace(local_planner=model, prob_map=None),
+                           SimpleNamespace(goals=np.zeros((1, 2))))
+    assert model.recording_extras
+    cands = model.propose(frames[1:4], frames[4], None, 2, seed=0)
+    assert cands.extras["bev"].shape == (100, 100) and float(cands.extras["bev"].max()) > 0
+    recorder.close()
+    assert not model.recording_extras
