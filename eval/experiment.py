@@ -52,10 +52,10 @@ import torch
 
 from hybridnav.config import ComponentSpec, check_finite, load_toml, parse_component, resolve_path
 from hybridnav.errors import HybridnavError
-from hybridnav.precision import check_bf16
 from hybridnav.eval.inputs import checkpoint_input, component_inputs, identity
 from hybridnav.nav.config import STACK_KEYS, StackConfig
 from hybridnav.nav.stack import check_components, onnxruntime_problem, runtime_refusal
+from hybridnav.precision import check_bf16
 from hybridnav.registry import get
 from hybridnav.schema import Schema, check_params, schema_of
 from hybridnav.train.trainer import resolve_device

@@ -23,8 +23,8 @@ import torch
 from torch import nn
 
 from hybridnav.errors import HybridnavError
-from hybridnav.precision import check_bf16
 from hybridnav.interfaces import require_learned
+from hybridnav.precision import check_bf16
 from hybridnav.progress import bar
 from hybridnav.train.checkpoint import (
     has_checkpoint, load_training_state, load_weights, read_config, save_checkpoint,
