@@ -109,8 +109,9 @@ def main() -> None:
     for label, end_to_end, inside, elapsed in results:
         print(f"{label:36s} {end_to_end:5.1f}x real time end-to-end ({elapsed:6.1f} s)   "
               f"{inside:5.1f}x inside the workers")
-    print(f"2-worker / 1-worker throughput ratio: {results[1][1] / results[0][1]:.2f} end-to-end, "
-          f"{results[1][2] / results[0][2]:.2f} inside the workers")
+    for label, end_to_end, inside, _ in results[1:]:
+        print(f"{label} / local, 1 worker: throughput ratio {end_to_end / results[0][1]:.2f} end-to-end, "
+              f"{inside / results[0][2]:.2f} inside the workers")
 
 
 if __name__ == "__main__":
