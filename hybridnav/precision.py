@@ -21,8 +21,9 @@ def native_bf16(device: torch.device) -> bool:
     """Whether `device` has bf16 arithmetic: a CUDA GPU that supports it, or a CPU with AVX512-BF16 or AMX."""
     if device.type == "cuda":
         return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
-    if device.type == "cpu":
-        return torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported()
+    if device.type == "cpu":  # torch's own CPU feature probes (private, present in the pinned 2.13)
+        probes = [getattr(torch.cpu, name, None) for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")]
+        return any(probe() for probe in probes if probe is not None)
     return False
 
 
