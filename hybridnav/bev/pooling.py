@@ -178,8 +178,8 @@ def patch_plan(plan: PoolPlan, stride: int) -> PatchPlan:
     order = torch.argsort(patch, stable=True)
     rows = plan.ranks_feat * stride * stride + (i % stride) * stride + j % stride
     patches = (nx // stride) * (ny // stride)
-    return PatchPlan(plan.ranks_depth[order], rows[order], _offsets(patch[order].numpy(), patches), plan.num_feat,
-                     stride, (nx // stride, ny // stride))
+    offsets = _offsets(patch[order].cpu().numpy(), patches).to(plan.ranks_bev.device)  # a plan on any device
+    return PatchPlan(plan.ranks_depth[order], rows[order], offsets, plan.num_feat, stride, (nx // stride, ny // stride))
 
 
 def pool_patchify(depth: torch.Tensor, feat: torch.Tensor, weight: torch.Tensor, plan: PatchPlan) -> torch.Tensor:
