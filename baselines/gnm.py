@@ -47,6 +47,7 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         obs_encoding_size: Count = 1024,
         goal_encoding_size: Count = 1024,
         alpha: Fraction = 0.5,
+        distance_weight: Positive = 1e-2,
         waypoint_spacing: Positive = 0.25,
         image_width: ImageSize = 128,
         image_height: ImageSize = 96,
@@ -55,7 +56,7 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         self.context_size = context_size
         self.horizon = horizon
-        self.alpha = alpha
+        self.alpha, self.distance_weight = alpha, distance_weight
         self.waypoint_spacing = waypoint_spacing
         self.image_width, self.image_height = image_width, image_height
         self.obs_encoder = MobileNetEncoder(context_size + 1, width_mult, last_channel)
@@ -106,7 +107,7 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         action_loss = masked_mse(
             actions, waypoint_targets(batch["waypoints"], self.waypoint_spacing), batch["action_mask"].float()
         )
-        loss = self.alpha * 1e-2 * dist_loss + (1.0 - self.alpha) * action_loss
+        loss = self.alpha * self.distance_weight * dist_loss + (1.0 - self.alpha) * action_loss
         return loss, {"distance_mse": float(dist_loss.detach()), "action_mse": float(action_loss.detach())}
 
     def predict_distance(self, batch: dict[str, Any]) -> torch.Tensor:

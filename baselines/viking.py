@@ -52,6 +52,7 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
         hidden_size: Count = 256,
         beta: NonNegative = 1e-3,
         alpha: Fraction = 0.5,
+        distance_weight: Positive = 1e-2,
         waypoint_spacing: Positive = 0.25,
         offset_scale: Positive = 5.0,
         image_width: ImageSize = 128,
@@ -60,6 +61,7 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
         super().__init__()
         self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         self.horizon, self.beta, self.alpha = horizon, beta, alpha
+        self.distance_weight = distance_weight
         self.waypoint_spacing, self.offset_scale = waypoint_spacing, offset_scale
         self.image_width, self.image_height = image_width, image_height
         self.obs_encoder = MobileNetEncoder(1, width_mult, last_channel)
@@ -121,7 +123,11 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
             offset, batch["gnss_offset"].float() / self.offset_scale, (~batch["negative"].bool()).float()
         )
         kl = kl_to_standard_normal(mu, logvar)
-        loss = self.alpha * 1e-2 * dist_loss + (1.0 - self.alpha) * (action_loss + offset_loss) + self.beta * kl
+        loss = (
+            self.alpha * self.distance_weight * dist_loss
+            + (1.0 - self.alpha) * (action_loss + offset_loss)
+            + self.beta * kl
+        )
         return loss, {
             "distance_mse": float(dist_loss.detach()),
             "action_mse": float(action_loss.detach()),
