@@ -56,6 +56,7 @@ from hybridnav.registry import names
 from hybridnav.train.local_data import (
     CONTEXT_SIZE,
     HORIZON,
+    MAX_DISTANCE,
     LocalTrainingData,
     fit_context,
     read_trajectories,
@@ -78,7 +79,9 @@ PAPER = {
     "lbpm": {"far_close": 97.77, "le3": 81.62, "le2": 68.85, "le1": 45.77},
 }
 TABLE1_RANK = ("viking", "gnm", "lbpm")
-EPOCH_PAIRS = 512  # far/close pairs in the per-epoch check (the final Table I uses every pair)
+# far/close pairs in the per-epoch validation score: the kept epoch is chosen on it, so its sampling error
+# (about 1 point at 80%) has to stay below the gaps between epochs. Table I uses every test pair.
+VAL_PAIRS = 2048
 
 
 def far_close_correct(pred_far: np.ndarray, pred_close: np.ndarray) -> np.ndarray:
@@ -184,18 +187,19 @@ def score_model(
 
 
 def distance_metrics(model: nn.Module, data: LocalTrainingData, device: torch.device) -> dict[str, float]:
-    """Per-epoch Table I figures for the trainer's curves, on the test split: distance accuracy ≤ 1, 2, 3
-    over its (sub-sampled) positive samples, and far/close over at most EPOCH_PAIRS fixed pairs."""
-    ids = data.test_ids[~data.test.negative[data.test_ids]]
-    pred = predict(model, data.test, ids, device, desc="test distance")
-    label = data.test.distance[ids]
-    out = {f"test_le{k}": float(within(pred, label, k).mean()) for k in THRESHOLDS}
-    out["test_mae"] = float(np.mean(np.abs(pred - label)))
-    pairs = FarClosePairs.build(data.test.trajectories)
-    rows = np.random.default_rng(0).permutation(len(pairs.close_rows))[:EPOCH_PAIRS]
-    pred_close = predict(model, pairs.close, pairs.close_rows[rows], device, desc="test close goals")
-    pred_far = predict(model, pairs.far, pairs.far_rows[rows], device, desc="test far goals")
-    out["test_far_close"] = float(far_close_correct(pred_far, pred_close).mean())
+    """Per-epoch Table I figures on the validation split, for the trainer's curves and its choice of epoch:
+    distance accuracy ≤ 1, 2, 3 over its (sub-sampled) positive samples, and far/close over at most
+    VAL_PAIRS fixed pairs. Never the test split: Table I reads that once, from the chosen epoch."""
+    ids = data.val_ids[~data.val.negative[data.val_ids]]
+    pred = predict(model, data.val, ids, device, desc="validation distance")
+    label = data.val.distance[ids]
+    out = {f"val_le{k}": float(within(pred, label, k).mean()) for k in THRESHOLDS}
+    out["val_mae"] = float(np.mean(np.abs(pred - label)))
+    pairs = FarClosePairs.build(data.val.trajectories)
+    rows = np.random.default_rng(0).permutation(len(pairs.close_rows))[:VAL_PAIRS]
+    pred_close = predict(model, pairs.close, pairs.close_rows[rows], device, desc="validation close goals")
+    pred_far = predict(model, pairs.far, pairs.far_rows[rows], device, desc="validation far goals")
+    out["val_far_close"] = float(far_close_correct(pred_far, pred_close).mean())
     return out
 
 
@@ -304,8 +308,10 @@ def run_offline(
         size = (int(prov.config.get("image_width", 128)), int(prov.config.get("image_height", 96)))
         if size not in by_size:
             trajectories = read_trajectories(data_dir, dataset, image_width=size[0], image_height=size[1])
-            train, test = split_trajectories(data_dir, trajectories, seed=seed)
-            test_index = LocalTrainingData.from_trajectories(train, test, seed=seed).test
+            test = split_trajectories(data_dir, trajectories).test
+            test_index = SampleIndex(
+                test, context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=HORIZON, seed=seed + 1
+            )
             by_size[size] = (test_index, FarClosePairs.build(test, seed=seed + 7), test)
         test_index, pairs, test = by_size[size]
         model = require_learned(load_model(path, dev), prov.name, "Table I (`hybridnav eval offline`)")

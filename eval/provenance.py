@@ -1,8 +1,9 @@
 """Checkpoint provenance: which weights stand behind a table row, and whether they are what was declared.
 
 Table I (`eval offline`) and the closed-loop report both name, for every learned model, the
-checkpoint directory, the epoch it was saved at, a hash of its weights and its constructor
-config, all read here once, so the two tables cannot describe the same checkpoint differently.
+checkpoint directory, the epoch it was saved at (and the validation figure it was chosen on), a hash
+of its weights and its constructor config, all read here once, so the two tables cannot describe the
+same checkpoint differently.
 A checkpoint whose saved registry name is not the model a row claims to be is refused: otherwise
 a GNM run under the label `viking` would sit beside ViKiNG's published figures.
 """
@@ -29,6 +30,8 @@ class CheckpointProvenance:
     epoch: int | None
     weights_sha256: str  # of model.safetensors, checked against the file when read
     config: dict[str, Any]
+    epochs: int | None = None  # the run's planned epochs
+    selection: dict[str, Any] | None = None  # how the epoch was chosen: {"metric", "value", "epoch"}
 
     @property
     def short_hash(self) -> str:
@@ -51,7 +54,8 @@ def checkpoint_provenance(path: str | Path) -> CheckpointProvenance:
     weights loaded), so a corrupt, pickled or ill-fitting checkpoint fails now, not in every episode."""
     ckpt = resolve(path)
     meta = verify_checkpoint(ckpt)
-    epoch = trainer_info(ckpt).get("epoch")
+    trainer = trainer_info(ckpt)
+    epoch, epochs, selection = trainer.get("epoch"), trainer.get("epochs"), trainer.get("selection")
     return CheckpointProvenance(
         str(path),
         str(ckpt),
@@ -60,7 +64,18 @@ def checkpoint_provenance(path: str | Path) -> CheckpointProvenance:
         int(epoch) if isinstance(epoch, int) else None,
         meta["weights_sha256"],
         meta["config"],
+        int(epochs) if isinstance(epochs, int) else None,
+        selection if isinstance(selection, dict) and selection.get("epoch") == epoch else None,
     )
+
+
+def epoch_text(prov: CheckpointProvenance) -> str:
+    """ "epoch 3 of 6, chosen on val_far_close 0.912", or what is known of it."""
+    epoch = "?" if prov.epoch is None else str(prov.epoch)
+    text = f"epoch {epoch}" + ("" if prov.epochs is None else f" of {prov.epochs}")
+    if prov.selection:
+        text += f", chosen on {prov.selection['metric']} {float(prov.selection['value']):.4g}"
+    return text
 
 
 def require_model(prov: CheckpointProvenance, kinds: tuple[str, ...], name: str, where: str, fix: str) -> None:
@@ -71,8 +86,7 @@ def require_model(prov: CheckpointProvenance, kinds: tuple[str, ...], name: str,
 
 def provenance_line(prov: CheckpointProvenance) -> str:
     """One checkpoint as Table I and the closed-loop report name it."""
-    epoch = "?" if prov.epoch is None else prov.epoch
     return (
-        f"{prov.path} → {prov.checkpoint_dir} ({prov.name}, epoch {epoch}, weights sha256 {prov.short_hash}, "
+        f"{prov.path} → {prov.checkpoint_dir} ({prov.name}, {epoch_text(prov)}, weights sha256 {prov.short_hash}, "
         f"config {prov.config_text() or 'none'})"
     )

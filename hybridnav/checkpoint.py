@@ -3,6 +3,7 @@
 Layout of a training output directory:
 
     OUT/latest.json            pointer {"checkpoint": "epoch_0003", ...}, replaced atomically
+    OUT/chosen.json            pointer to the epoch kept for use (the best on validation), if training chose one
     OUT/epoch_0003/model.safetensors
     OUT/epoch_0003/config.json   kind, registry name, constructor kwargs, weights sha256
     OUT/epoch_0003/optimizer.pt  optimizer state (torch.load(weights_only=True))
@@ -10,7 +11,10 @@ Layout of a training output directory:
 
 A checkpoint directory is written whole under a temporary name and renamed into place, then the
 pointer is swapped with os.replace, and only then is the previous checkpoint removed. So at every
-instant the pointer names a complete checkpoint, which is what makes resume safe.
+instant the pointer names a complete checkpoint, which is what makes resume safe. Resume continues
+from latest.json; everything that uses a model (Table I, the closed loop, `eval validate`) loads the
+chosen epoch when there is one. The chosen pointer is moved before the latest one, so a kill between
+the two leaves an epoch that resume redoes identically and chooses again.
 
 Models are rebuilt from config.json through the registry (`create(kind, name, **config)`), never by
 unpickling, so a checkpoint from an untrusted source cannot run code.
@@ -37,6 +41,7 @@ from hybridnav.registry import KINDS, create
 
 FORMAT = "hybridnav-checkpoint/1"
 POINTER = "latest.json"
+CHOSEN = "chosen.json"
 WEIGHTS = "model.safetensors"
 CONFIG = "config.json"
 OPTIMIZER = "optimizer.pt"
@@ -101,11 +106,13 @@ def save_checkpoint(
     optimizer: torch.optim.Optimizer | None = None,
     trainer: dict[str, Any] | None = None,
     tag: str = "final",
+    chosen: bool = False,
 ) -> Path:
     """Write model (+ optimizer and trainer state) as OUT/<tag>/ and point latest.json at it.
 
     kind is a registry kind ("local_model", ...) or "network" for entries of NETWORKS. Returns the
-    checkpoint directory. OUT keeps one checkpoint: the others are removed once the pointer has moved.
+    checkpoint directory. With `chosen`, chosen.json points at it too. OUT keeps the checkpoints the
+    two pointers name: the others are removed once the pointers have moved.
     """
     if kind != "network" and kind not in KINDS:
         raise HybridnavError(f"save_checkpoint: unknown kind '{kind}'; use one of {', '.join(KINDS)} or 'network'")
@@ -148,34 +155,40 @@ def save_checkpoint(
         with f.open("rb") as fh:
             os.fsync(fh.fileno())
     os.replace(tmp, final)
-    _write_json_atomic(
-        out / POINTER, {"checkpoint": name, "kind": kind, "name": model_name, "epoch": (trainer or {}).get("epoch")}
-    )
-    for child in out.iterdir():  # the previous checkpoint, and leftovers of a run killed mid-write
-        if child.is_dir() and child.name != name and ((child / CONFIG).is_file() or child.name.endswith(".tmp")):
+    pointer = {"checkpoint": name, "kind": kind, "name": model_name, "epoch": (trainer or {}).get("epoch")}
+    if chosen:
+        _write_json_atomic(out / CHOSEN, {**pointer, "selection": (trainer or {}).get("selection")})
+    _write_json_atomic(out / POINTER, pointer)
+    keep = {name, _pointer_target(out, CHOSEN)}
+    for child in out.iterdir():  # earlier checkpoints, and leftovers of a run killed mid-write
+        if child.is_dir() and child.name not in keep and ((child / CONFIG).is_file() or child.name.endswith(".tmp")):
             shutil.rmtree(child)
     return final
 
 
-def _pointer_target(out: Path) -> str | None:
-    pointer = out / POINTER
+def _pointer_target(out: Path, pointer_name: str = POINTER) -> str | None:
+    pointer = out / pointer_name
     if not pointer.is_file():
         return None
     return _read_json(pointer, f"delete {pointer} and retrain").get("checkpoint")
 
 
-def resolve(path: str | Path) -> Path:
-    """A training output dir (via latest.json) or a checkpoint dir itself → the checkpoint dir."""
+def resolve(path: str | Path, latest: bool = False) -> Path:
+    """A training output dir or a checkpoint dir itself → the checkpoint dir. A training dir gives its
+    chosen epoch (chosen.json) when it has one, else, or with `latest`, the last epoch (latest.json)."""
     path = Path(path)
     if (path / CONFIG).is_file():
         return path
-    if (path / POINTER).is_file():
-        target = _pointer_target(path)
+    names = (POINTER,) if latest else (CHOSEN, POINTER)
+    for pointer_name in names:
+        if not (path / pointer_name).is_file():
+            continue
+        target = _pointer_target(path, pointer_name)
         ckpt = path / str(target)
         if not target or not (ckpt / CONFIG).is_file():
             raise HybridnavError(
-                f"{path / POINTER}: points at '{target}', which is not a complete checkpoint; "
-                f"delete {path / POINTER} and retrain with `hybridnav train MODEL --out {path}`"
+                f"{path / pointer_name}: points at '{target}', which is not a complete checkpoint; "
+                f"delete {path / pointer_name} and retrain with `hybridnav train MODEL --out {path}`"
             )
         return ckpt
     raise HybridnavError(
@@ -305,7 +318,7 @@ def verify_checkpoint(path: str | Path) -> dict[str, Any]:
 
 def load_training_state(out_dir: str | Path) -> TrainingState:
     """Optimizer and trainer state of the latest checkpoint, for resume."""
-    ckpt = resolve(out_dir)
+    ckpt = resolve(out_dir, latest=True)
     trainer = _read_json(ckpt / TRAINER, f"delete {out_dir} to train from scratch")
     opt_path = ckpt / OPTIMIZER
     optimizer = None

@@ -31,7 +31,7 @@ def test_short_file_in_a_mixed_folder_is_left_out_of_the_split_with_a_warning(tm
     assert any("tiny" in p for p in summarize(tmp_path).problems)
     trajectories = read_trajectories(tmp_path)
     with caplog.at_level(logging.WARNING, logger="hybridnav.data"):
-        train, test = split_trajectories(tmp_path, trajectories)
-    names = {t.name for t in train + test}
+        split = split_trajectories(tmp_path, trajectories)
+    names = {t.name for t in split.train + split.val + split.test}
     assert not any("tiny" in n for n in names) and len(names) == 3
     assert any("tiny" in r.getMessage() and "fewer than 11 frames" in r.getMessage() for r in caplog.records)

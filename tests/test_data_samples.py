@@ -160,14 +160,14 @@ def test_nan_gnss_rejected_not_labelled():
 
 def test_split_reproducible_and_saved(tmp_path):
     names = [f"t{i:02d}" for i in range(20)]
-    first = load_or_create_split(tmp_path, names, test_fraction=0.25, seed=4)
-    assert len(first.test) == 5 and set(first.train).isdisjoint(first.test)
-    assert sorted(first.train + first.test) == names
-    assert make_split(names, 0.25, 4) == first
-    assert make_split(list(reversed(names)), 0.25, 4) == first  # order of discovery does not matter
-    assert make_split(names, 0.25, 5) != first
+    first = load_or_create_split(tmp_path, names, test_fraction=0.25, val_fraction=0.15, seed=4)
+    assert len(first.test) == 5 and len(first.val) == 3
+    assert sorted(first.train + first.val + first.test) == names  # each name on exactly one side
+    assert make_split(names, 0.25, 0.15, 4) == first
+    assert make_split(list(reversed(names)), 0.25, 0.15, 4) == first  # order of discovery does not matter
+    assert make_split(names, 0.25, 0.15, 5) != first
     saved = json.loads((tmp_path / "split.json").read_text())
-    assert saved["seed"] == 4 and saved["test"] == first.test
+    assert saved["seed"] == 4 and saved["test"] == first.test and saved["val"] == first.val
     again = load_or_create_split(tmp_path, names + ["new"], test_fraction=0.5, seed=9)  # file wins
     assert again == first
     with pytest.raises(HybridnavError, match="split.json"):
@@ -176,7 +176,25 @@ def test_split_reproducible_and_saved(tmp_path):
 
 def test_split_keeps_each_generated_world_on_one_side():
     names = [f"world{w:06d}_traj{j:03d}" for w in range(10) for j in range(4)]
-    split = make_split(names, 0.2, 0)
-    test_worlds = {n.split("_")[0] for n in split.test}
-    assert len(test_worlds) == 2 and len(split.test) == 8
-    assert test_worlds.isdisjoint({n.split("_")[0] for n in split.train})
+    split = make_split(names, 0.2, 0.15, 0)
+    worlds = {side: {n.split("_")[0] for n in getattr(split, side)} for side in ("train", "val", "test")}
+    assert len(worlds["test"]) == 2 and len(split.test) == 8
+    assert len(worlds["val"]) == 2 and len(split.val) == 8  # round(1.5): the cpu plan's 2 validation worlds
+    assert worlds["test"].isdisjoint(worlds["train"]) and worlds["val"].isdisjoint(worlds["train"] | worlds["test"])
+
+
+def test_split_sides_with_few_recordings():
+    assert [len(x) for x in (make_split(["a", "b"]).train, make_split(["a", "b"]).val)] == [1, 0]  # test first
+    three = make_split(["a", "b", "c"])
+    assert (len(three.train), len(three.val), len(three.test)) == (1, 1, 1)
+
+
+def test_split_file_from_before_validation_keeps_its_test_side(tmp_path):
+    names = [f"world{w:06d}_traj000" for w in range(10)]
+    old = {"seed": 3, "test_fraction": 0.2, "train": names[2:], "test": names[:2]}
+    (tmp_path / "split.json").write_text(json.dumps(old))
+    split = load_or_create_split(tmp_path, names)
+    assert split.test == names[:2]  # earlier Table I rows stay comparable
+    assert split.val and set(split.val) <= set(names[2:]) and sorted(split.train + split.val) == names[2:]
+    assert json.loads((tmp_path / "split.json").read_text())["val"] == split.val  # written back, once
+    assert load_or_create_split(tmp_path, names) == split

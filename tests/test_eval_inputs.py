@@ -161,7 +161,7 @@ def test_report_names_the_checkpoint_behind_each_learned_agent(tmp_path: Path) -
     assert "[Checkpoint provenance](#checkpoint-provenance)" in text and "### Checkpoint provenance" in text
     sha = read_config(tmp_path / "fan")["weights_sha256"]
     assert (
-        f"| trained | local_model.checkpoint | fake-fan | {tmp_path / 'fan' / 'final'} | 3 | {sha[:12]} | "
+        f"| trained | local_model.checkpoint | fake-fan | {tmp_path / 'fan' / 'final'} | epoch 3 | {sha[:12]} | "
         "context_size=2, horizon=5 | torch |"
     ) in text  # the fake fan cannot export: "auto" ran torch
     assert "| untrained | local_model.checkpoint | fake-fan | none (random init) | – | – | – | torch |" in text

@@ -100,7 +100,7 @@ def trained():
     """A tiny GBPM trained to overfit the road map (about 2 s on one CPU core)."""
     torch.manual_seed(0)
     world = _road_world()
-    data = GBPMTiles.from_worlds([world], tile=32, tiles_per_epoch=8, test_fraction=0.0, foreground_fraction=0.75)
+    data = GBPMTiles.from_worlds([world], tile=32, tiles_per_epoch=8, val_fraction=0.0, foreground_fraction=0.75)
     model = GBPM(base_width=8, depth=2, alpha=0.5)
     opt = torch.optim.Adam(model.parameters(), lr=1e-2)
     losses = []
@@ -264,6 +264,6 @@ def test_coverage_auroc_against_pairwise_counting():
 
 def test_trainer_hook_scores_the_overfitted_model_high(trained):
     model, world, _, _ = trained
-    data = GBPMTiles.from_worlds([world], tile=32, tiles_per_epoch=1, test_fraction=0.0)
-    data.test_regions = data.train_regions  # score the training map itself: overfitting means ~1
-    assert evaluate(model, data, torch.device("cpu"))["test_auroc"] > 0.95
+    data = GBPMTiles.from_worlds([world], tile=32, tiles_per_epoch=1, val_fraction=0.0)
+    data.val_regions = data.train_regions  # score the training map itself: overfitting means ~1
+    assert evaluate(model, data, torch.device("cpu"))["val_auroc"] > 0.95

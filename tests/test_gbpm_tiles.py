@@ -119,27 +119,27 @@ def test_augmentation_moves_image_and_mask_together():
 
 
 def test_single_world_holds_out_its_eastern_strip():
-    data = GBPMTiles.from_worlds([_column_world(w=100)], tile=16, tiles_per_epoch=64, test_fraction=0.2, augment=False)
+    data = GBPMTiles.from_worlds([_column_world(w=100)], tile=16, tiles_per_epoch=64, val_fraction=0.2, augment=False)
     cut = 80
     for batch in data.train_batches(0, 64, seed=0):
         cols = np.round(batch["image"][:, 1].numpy() * 255)
         assert cols.max() < cut  # no training pixel from the held-out strip
-    test = list(data.test_batches(8))
+    test = list(data.val_batches(8))
     cols = np.concatenate([np.round(b["image"][:, 1].numpy() * 255).ravel() for b in test])
     assert cols.min() >= cut and set(range(cut, 100)) <= set(cols.astype(int).tolist())  # the strip is covered
 
 
 def test_several_worlds_hold_out_whole_worlds_and_bias_towards_driven_cells():
     worlds = [_column_world(f"w{i}", seed=i) for i in range(4)]
-    data = GBPMTiles.from_worlds(worlds, tile=16, tiles_per_epoch=40, test_fraction=0.25, foreground_fraction=1.0)
-    assert [worlds[r.world].name for r in data.test_regions] == ["w3"]
-    assert len(data.test_tiles()) == 4 * 6
+    data = GBPMTiles.from_worlds(worlds, tile=16, tiles_per_epoch=40, val_fraction=0.25, foreground_fraction=1.0)
+    assert [worlds[r.world].name for r in data.val_regions] == ["w3"]
+    assert len(data.val_tiles()) == 4 * 6
     for batch in data.train_batches(0, 40, seed=0):
         assert (batch["mask"].flatten(1).sum(1) > 0).all()  # every tile shows driven ground
-    narrow = GBPMTiles.from_worlds([_column_world(w=100)], tile=32, test_fraction=0.2)  # strip widened to a tile
-    assert [(g.c0, g.c1) for g in narrow.train_regions + narrow.test_regions] == [(0, 68), (68, 100)]
+    narrow = GBPMTiles.from_worlds([_column_world(w=100)], tile=32, val_fraction=0.2)  # strip widened to a tile
+    assert [(g.c0, g.c1) for g in narrow.train_regions + narrow.val_regions] == [(0, 68), (68, 100)]
     with pytest.raises(HybridnavError, match="smaller than the tile"):
-        GBPMTiles.from_worlds([_column_world(w=60)], tile=32, test_fraction=0.2)
+        GBPMTiles.from_worlds([_column_world(w=60)], tile=32, val_fraction=0.2)
 
 
 # ---------------------------------------------------------------------------------------------- data dir
@@ -183,8 +183,8 @@ def test_load_coverage_worlds_from_a_generated_directory(tmp_path):
         assert w.overhead.georef == GeoReference(37.9, -122.3) and w.mask.shape == (40, 40)
         cols = np.flatnonzero(w.mask.any(axis=0))
         assert np.allclose(w.overhead.pixel_to_world(np.array([0, cols.mean()]))[0], x, atol=0.3)
-    data = GBPMTiles(root, tile=16, tiles_per_epoch=4, test_fraction=0.5)
-    assert len(data.train_regions) == 1 and len(data.test_regions) == 1
+    data = GBPMTiles(root, tile=16, tiles_per_epoch=4, val_fraction=0.5)
+    assert len(data.train_regions) == 1 and len(data.val_regions) == 1
 
 
 def test_load_coverage_worlds_bad_inputs(tmp_path, caplog):

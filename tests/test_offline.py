@@ -15,6 +15,7 @@ from hybridnav import registry
 from hybridnav.checkpoint import save_checkpoint
 from hybridnav.cli.main import main
 from hybridnav.data.recon import write_recon
+from hybridnav.data.samples import SampleIndex
 from hybridnav.data.synthetic import drive, synthetic_record
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.offline import FarClosePairs, cluster_share, far_close_correct, parse_models, run_offline, within
@@ -103,7 +104,7 @@ def test_cluster_bootstrap_resamples_recordings():
 
 
 def test_pairs_share_anchors_and_respect_the_thresholds(data_dir):
-    _, test = split_trajectories(data_dir, read_trajectories(data_dir))
+    test = split_trajectories(data_dir, read_trajectories(data_dir)).test
     pairs = FarClosePairs.build(test, seed=3)
     close, far = pairs.close, pairs.far
     assert np.array_equal(close.traj_index[pairs.close_rows], far.traj_index[pairs.far_rows])
@@ -126,8 +127,8 @@ def test_known_models_give_known_figures(data_dir, tmp_path):
     assert rows["perfect"]["far_close"] == (100.0, 100.0, 100.0)
     assert all(rows["perfect"][c][0] == 100.0 for c in ("le3", "le2", "le1"))
     assert rows["inverted"]["far_close"][0] == 0.0
-    train, test = split_trajectories(data_dir, read_trajectories(data_dir))
-    index = LocalTrainingData.from_trajectories(train, test).test
+    test = split_trajectories(data_dir, read_trajectories(data_dir)).test
+    index = SampleIndex(test, context_size=CONTEXT_SIZE, max_distance=20, horizon=5, seed=1)
     labels = index.distance[~index.negative]
     assert rows["inverted"]["n_samples"] == len(labels)
     for k in (3, 2, 1):  # |−d − d| = 2d ≤ k
@@ -264,31 +265,31 @@ def test_lifting_model_is_built_with_the_dataset_camera(data_dir):
         argparse.Namespace(data=str(data_dir), dataset=None, model="viking", seed=0, neighbour_run=1, model_param=None),
         get_profile("quick"),
     )
-    batch = next(iter(vdata.test_batches(4)))
+    batch = next(iter(vdata.val_batches(4)))
     assert batch["context_idx"].shape[1] == 0  # ViKiNG: same samples, no context frames
 
 
 def test_neighbour_runs_cover_every_sample_once_and_share_frames(data_dir):
     trajectories = read_trajectories(data_dir)
-    train, test = split_trajectories(data_dir, trajectories)
+    split = split_trajectories(data_dir, trajectories)
 
     def epoch(run: int, seed: int = 0) -> list[dict]:
-        data = LocalTrainingData.from_trajectories(train, test, neighbour_run=run)
+        data = LocalTrainingData.from_trajectories(split.train, split.val, neighbour_run=run)
         return list(data.train_batches(epoch=1, batch_size=16, seed=seed))
 
     def frames_per_batch(batches: list[dict]) -> float:
         return sum(b["frames"].shape[0] for b in batches) / len(batches)
 
     iid, runs = epoch(1), epoch(4)
-    assert LocalTrainingData.from_trajectories(train, test, neighbour_run=4).sampling() == {"neighbour_run": 4}
-    assert LocalTrainingData.from_trajectories(train, test).sampling() == {}
+    assert LocalTrainingData.from_trajectories(split.train, split.val, neighbour_run=4).sampling() == {"neighbour_run": 4}
+    assert LocalTrainingData.from_trajectories(split.train, split.val).sampling() == {}
     # the same samples, each once; only the order differs
     labels = lambda bs: sorted(float(x) for b in bs for x in b["distance"])  # noqa: E731
     assert labels(iid) == labels(runs)
     assert all(torch.equal(a["frames"], b["frames"]) for a, b in zip(runs, epoch(4)))  # deterministic
     assert frames_per_batch(runs) < 0.75 * frames_per_batch(iid)
     with pytest.raises(HybridnavError, match="neighbour-run must be ≥ 1"):
-        LocalTrainingData.from_trajectories(train, test, neighbour_run=0)
+        LocalTrainingData.from_trajectories(split.train, split.val, neighbour_run=0)
 
 
 def test_resume_refuses_another_neighbour_run(data_dir, tmp_path):

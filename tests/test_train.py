@@ -64,7 +64,7 @@ class TinyData:
             if len(idx) > 1:
                 yield {"x": self.x[idx], "y": self.y[idx]}
 
-    def test_batches(self, batch_size):
+    def val_batches(self, batch_size):
         for idx in batches_of(list(range(8)), batch_size):
             yield {"x": self.x[idx], "y": self.y[idx]}
 
@@ -123,7 +123,7 @@ def test_finished_run_is_not_retrained_and_loss_falls(tmp_path: Path):
     history = fit(
         model, TinyData(), tmp_path, model_name="tiny-train-test", epochs=6, batch_size=8, lr=1e-2, device="cpu"
     )
-    assert history[-1]["test_loss"] < 0.5 * history[0]["test_loss"]
+    assert history[-1]["val_loss"] < 0.5 * history[0]["val_loss"]
     again = fit(
         _fresh(), TinyData(), tmp_path, model_name="tiny-train-test", epochs=6, batch_size=8, lr=1e-2, device="cpu"
     )
@@ -236,7 +236,7 @@ def test_cosine_schedule_resumes_on_the_same_curve_and_curves_are_written(tmp_pa
         fit(_fresh(), TinyData(), tmp_path / "part", **{**settings, "epochs": 5})
     with (tmp_path / "full" / "curves.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["epoch"]) for r in rows] == [1, 2, 3] and "test_loss" in rows[0]
+    assert [int(r["epoch"]) for r in rows] == [1, 2, 3] and "val_loss" in rows[0]
     assert (tmp_path / "full" / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "full" / "curves.rrd").stat().st_size > 0
     with pytest.raises(HybridnavError, match="lr schedule"):
@@ -250,7 +250,7 @@ def test_curves_csv_is_the_same_bytes_after_a_resume(tmp_path: Path):
     from hybridnav.train.curves import CSV_NAME, write_curves
 
     live = [
-        {"epoch": e, "train_seconds": 1.5 * e, "lr_end": 1e-3 / e, "train_loss": 1.0 / e, "test_loss": 2.0 / e}
+        {"epoch": e, "train_seconds": 1.5 * e, "lr_end": 1e-3 / e, "train_loss": 1.0 / e, "val_loss": 2.0 / e}
         for e in (1, 2, 3)
     ]
     resumed = [json.loads(json.dumps(row, sort_keys=True)) for row in live[:2]] + live[2:]
@@ -258,4 +258,4 @@ def test_curves_csv_is_the_same_bytes_after_a_resume(tmp_path: Path):
     write_curves(tmp_path / "resumed", resumed, "t")
     text = (tmp_path / "full" / CSV_NAME).read_bytes()
     assert text == (tmp_path / "resumed" / CSV_NAME).read_bytes()
-    assert text.splitlines()[0] == b"epoch,train_loss,train_seconds,test_loss,lr_end"
+    assert text.splitlines()[0] == b"epoch,chosen,train_loss,train_seconds,val_loss,lr_end"

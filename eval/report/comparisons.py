@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from hybridnav.eval.code_identity import short_hash
 from hybridnav.eval.paired import compare
-from hybridnav.eval.provenance import CheckpointProvenance
+from hybridnav.eval.provenance import CheckpointProvenance, epoch_text
 from hybridnav.eval.report.grouping import (
     component_name,
     episode_barn,
@@ -89,7 +89,7 @@ class Report(ReportTables):
                         key,
                         p.name,
                         p.checkpoint_dir,
-                        "?" if p.epoch is None else p.epoch,
+                        epoch_text(p),
                         p.short_hash,
                         p.config_text() or "none",
                         runtime,

@@ -130,7 +130,12 @@ def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
         int(given.get("image_height", profile.image_size[1])),
     )
     trajectories = read_trajectories(args.data, args.dataset, image_width=width, image_height=height)
-    train, test = split_trajectories(args.data, trajectories, seed=args.seed)
+    split = split_trajectories(args.data, trajectories)
+    if not split.val:
+        raise HybridnavError(
+            f"{args.data}/split.json: no validation recordings, so no epoch can be chosen; a dataset needs at "
+            f"least three recordings (train, validation, test); add data or delete split.json to re-split"
+        )
     parameters = inspect.signature(factory).parameters
     if "image_width" in parameters and "image_height" in parameters:  # the frames as read, for any model
         kwargs.update(image_width=width, image_height=height)
@@ -138,13 +143,13 @@ def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
         kwargs["camera"] = common_camera(trajectories, args.data).to_dict()
     model = create("local_model", args.model, **kwargs)
     data = LocalTrainingData.from_trajectories(
-        train,
-        test,
+        split.train,
+        split.val,
         seed=args.seed,
         model_context=int(model.context_size),
         horizon=int(getattr(model, "horizon", HORIZON)),
         max_train_samples=profile.max_train_samples,
-        max_test_samples=profile.max_test_samples,
+        max_val_samples=profile.max_val_samples,
         neighbour_run=profile.neighbour_run if args.neighbour_run is None else args.neighbour_run,
     )
     return model, data
@@ -163,7 +168,7 @@ def _main(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from hybridnav.device import resolve_device
     from hybridnav.precision import check_bf16
-    from hybridnav.train.trainer import fit
+    from hybridnav.train.trainer import Selection, fit
 
     profile = get_profile("quick" if args.quick else args.profile or "paper")
     settings = _settings(args, profile)
@@ -180,20 +185,22 @@ def _train(args: argparse.Namespace) -> int:
 
         model = GBPM(**_model_kwargs(args, profile, GBPM, "network 'gbpm'"))
         data: Any = GBPMTiles(args.data, **profile.data_kwargs("gbpm"))
-        kind = "network"
+        kind, select = "network", Selection("val_auroc", higher_is_better=True)
     else:
         model, data = _local(args, profile)
         from hybridnav.eval.offline import distance_metrics
 
         kind, evaluate = "local_model", distance_metrics
+        select = Selection("val_far_close", higher_is_better=True)  # Table I's headline figure
     print(
         f"training {args.model} ({profile.name} profile) on {args.data}; checkpoints in {args.out} "
         f"(rerun the same command to resume)"
     )
-    history = fit(model, data, args.out, model_name=args.model, kind=kind, evaluate=evaluate, **settings)
-    if history:
-        last = history[-1]
+    history = fit(model, data, args.out, model_name=args.model, kind=kind, evaluate=evaluate, select=select, **settings)
+    best = select.best(history)
+    if best is not None:
         print(
-            f"done: epoch {last['epoch']}, test loss {last.get('test_loss', float('nan')):.4g}; checkpoint {args.out}"
+            f"done: {len(history)} epochs; kept epoch {best['epoch']} ({select.metric} {best[select.metric]:.4g}, "
+            f"the best on validation); checkpoint {args.out}"
         )
     return 0

@@ -7,8 +7,9 @@ at speed); everything else is background.
 
 Tiles are drawn at random per epoch (a share of them centred on driven cells, since most of a map
 was never visited), flipped and rotated together with their mask, and fully determined by
-(epoch, seed). The test split is whole held-out worlds (the last seeds), or with a single world its
-eastern strip (test_fraction of its width, at least one tile).
+(epoch, seed). The validation split is whole held-out worlds (the last seeds), or with a single world
+its eastern strip (val_fraction of its width, at least one tile); the trainer keeps the epoch that scores
+best there. GBPM is tested where it is used: in the closed loop, on worlds no recording was driven in.
 """
 
 from __future__ import annotations
@@ -150,7 +151,7 @@ class GBPMTiles:
         data_dir: str | Path,
         tile: int = 128,
         tiles_per_epoch: int = 512,
-        test_fraction: float = 0.2,
+        val_fraction: float = 0.2,
         foreground_fraction: float = 0.5,
         augment: bool = True,
         robot_half_width: float = 0.3,
@@ -159,7 +160,7 @@ class GBPMTiles:
             load_coverage_worlds(data_dir, robot_half_width),
             tile,
             tiles_per_epoch,
-            test_fraction,
+            val_fraction,
             foreground_fraction,
             augment,
         )
@@ -170,13 +171,13 @@ class GBPMTiles:
         worlds: Sequence[CoverageWorld],
         tile: int = 128,
         tiles_per_epoch: int = 512,
-        test_fraction: float = 0.2,
+        val_fraction: float = 0.2,
         foreground_fraction: float = 0.5,
         augment: bool = True,
     ) -> GBPMTiles:
         """Tiles over worlds already in memory (tests, or maps that did not come from a data dir)."""
         self = cls.__new__(cls)
-        self._setup(worlds, tile, tiles_per_epoch, test_fraction, foreground_fraction, augment)
+        self._setup(worlds, tile, tiles_per_epoch, val_fraction, foreground_fraction, augment)
         return self
 
     def _setup(
@@ -184,7 +185,7 @@ class GBPMTiles:
         worlds: Sequence[CoverageWorld],
         tile: int,
         tiles_per_epoch: int,
-        test_fraction: float,
+        val_fraction: float,
         foreground_fraction: float,
         augment: bool,
     ) -> None:
@@ -192,35 +193,35 @@ class GBPMTiles:
             raise HybridnavError("GBPMTiles: no worlds with trajectories; generate data with `hybridnav data generate`")
         if tile < 1 or tiles_per_epoch < 1:
             raise HybridnavError(f"GBPMTiles: tile ({tile}) and tiles_per_epoch ({tiles_per_epoch}) must be ≥ 1")
-        if not 0.0 <= test_fraction < 1.0 or not 0.0 <= foreground_fraction <= 1.0:
+        if not 0.0 <= val_fraction < 1.0 or not 0.0 <= foreground_fraction <= 1.0:
             raise HybridnavError(
-                f"GBPMTiles: test_fraction ({test_fraction}) must be in [0, 1) and "
+                f"GBPMTiles: val_fraction ({val_fraction}) must be in [0, 1) and "
                 f"foreground_fraction ({foreground_fraction}) in [0, 1]"
             )
         self.worlds = list(worlds)
         self.tile, self.tiles_per_epoch = tile, tiles_per_epoch
         self.foreground_fraction, self.augment = foreground_fraction, augment
-        self.train_regions, self.test_regions = self._split(test_fraction)
-        for region in self.train_regions + self.test_regions:
+        self.train_regions, self.val_regions = self._split(val_fraction)
+        for region in self.train_regions + self.val_regions:
             if region.r1 - region.r0 < tile or region.c1 - region.c0 < tile:
                 name = self.worlds[region.world].name
                 raise HybridnavError(
                     f"{name}: split region {region.r1 - region.r0}x{region.c1 - region.c0} px is "
-                    f"smaller than the tile ({tile} px); lower the tile size or test_fraction"
+                    f"smaller than the tile ({tile} px); lower the tile size or val_fraction"
                 )
         self._fg = [
             np.argwhere(self.worlds[r.world].mask[r.r0 : r.r1, r.c0 : r.c1]) + (r.r0, r.c0) for r in self.train_regions
         ]
 
-    def _split(self, test_fraction: float) -> tuple[list[_Region], list[_Region]]:
+    def _split(self, val_fraction: float) -> tuple[list[_Region], list[_Region]]:
         whole = [_Region(i, 0, w.mask.shape[0], 0, w.mask.shape[1]) for i, w in enumerate(self.worlds)]
-        if test_fraction == 0.0:
+        if val_fraction == 0.0:
             return whole, []
         if len(whole) > 1:
-            n_test = min(len(whole) - 1, max(1, round(test_fraction * len(whole))))
-            return whole[:-n_test], whole[-n_test:]
+            n_val = min(len(whole) - 1, max(1, round(val_fraction * len(whole))))
+            return whole[:-n_val], whole[-n_val:]
         r = whole[0]
-        cut = r.c1 - max(self.tile, round(test_fraction * r.c1))  # the strip holds at least one tile
+        cut = r.c1 - max(self.tile, round(val_fraction * r.c1))  # the strip holds at least one tile
         return [_Region(0, r.r0, r.r1, 0, cut)], [_Region(0, r.r0, r.r1, cut, r.c1)]
 
     def _crop(self, region: _Region, r: int, c: int) -> tuple[np.ndarray, np.ndarray]:
@@ -264,18 +265,18 @@ class GBPMTiles:
         for i in range(0, len(tiles), batch_size):
             yield self._batch(tiles[i : i + batch_size])
 
-    def test_tiles(self) -> list[tuple[np.ndarray, np.ndarray]]:
+    def val_tiles(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Every held-out region covered by a fixed grid of tiles (the last row/column flush with the edge)."""
         t = self.tile
         out = []
-        for g in self.test_regions:
+        for g in self.val_regions:
             rows = sorted({*range(g.r0, g.r1 - t + 1, t), g.r1 - t})
             cols = sorted({*range(g.c0, g.c1 - t + 1, t), g.c1 - t})
             out.extend(self._crop(g, r, c) for r in rows for c in cols)
         return out
 
-    def test_batches(self, batch_size: int) -> Iterator[dict[str, torch.Tensor]]:
-        tiles = self.test_tiles()
+    def val_batches(self, batch_size: int) -> Iterator[dict[str, torch.Tensor]]:
+        tiles = self.val_tiles()
         for i in range(0, len(tiles), batch_size):
             yield self._batch(tiles[i : i + batch_size])
 

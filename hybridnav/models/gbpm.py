@@ -141,15 +141,15 @@ def coverage_auroc(prob: np.ndarray, mask: np.ndarray, bins: int = 4096) -> floa
 
 
 def evaluate(model: GBPM, data: Any, device: torch.device) -> dict[str, float]:
-    """Trainer hook: pixel AUROC of driven vs undriven cells over the held-out tiles."""
+    """Trainer hook: pixel AUROC of driven vs undriven cells over the validation tiles."""
     probs, masks = [], []
     with torch.no_grad():
-        for batch in data.test_batches(8):
+        for batch in data.val_batches(8):
             probs.append(torch.sigmoid(model(batch["image"].to(device))).float().cpu().numpy())
             masks.append(batch["mask"].numpy() > 0.5)
     if not probs:
         return {}
-    return {"test_auroc": coverage_auroc(np.concatenate(probs), np.concatenate(masks))}
+    return {"val_auroc": coverage_auroc(np.concatenate(probs), np.concatenate(masks))}
 
 
 def _ramp(tile: int, overlap: int) -> np.ndarray:

@@ -18,13 +18,13 @@ from hybridnav.data.files import atomic_write
 
 CSV_NAME, PNG_NAME, RRD_NAME = "curves.csv", "curves.png", "curves.rrd"
 # Per-epoch metrics that are not losses: shares in [0, 1] and errors in their own units, each in a panel.
-_SHARE_PREFIXES = ("test_le", "test_far_close", "test_spearman", "test_iou", "test_auc")
-_ERROR_PREFIXES = ("test_mae",)
+_SHARE_PREFIXES = ("val_le", "val_far_close", "val_spearman", "val_iou", "val_auc")
+_ERROR_PREFIXES = ("val_mae",)
 _METRIC_PREFIXES = _SHARE_PREFIXES + _ERROR_PREFIXES
 
 
 def _numeric(history: Sequence[dict[str, Any]]) -> list[str]:
-    """The numeric columns in a fixed order: train_* first, then test_*, then the rest, each alphabetical.
+    """The numeric columns in a fixed order: train_* first, then val_*, then the rest, each alphabetical.
 
     Not the order the keys first appear in: a resumed run reads its earlier epochs back from trainer.json
     (written with sorted keys) while a fresh run's rows keep fit()'s insertion order, and the two must
@@ -35,54 +35,61 @@ def _numeric(history: Sequence[dict[str, Any]]) -> list[str]:
         for key, value in row.items()
         if key != "epoch" and isinstance(value, (int, float)) and not isinstance(value, bool)
     }
-    return sorted(keys, key=lambda k: (not k.startswith("train_"), not k.startswith("test_"), k))
+    return sorted(keys, key=lambda k: (not k.startswith("train_"), not k.startswith("val_"), k))
 
 
 def _is_metric(key: str) -> bool:
     return key.startswith(_METRIC_PREFIXES)
 
 
-def write_curves(out_dir: str | Path, history: Sequence[dict[str, Any]], title: str) -> None:
-    """Write the three curve files for `history` (one dict per epoch, as fit() keeps it)."""
+def write_curves(
+    out_dir: str | Path, history: Sequence[dict[str, Any]], title: str, chosen_epoch: int | None = None
+) -> None:
+    """Write the three curve files for `history` (one dict per epoch, as fit() keeps it); `chosen_epoch`
+    is the one kept so far (a `chosen` column, and a vertical line in the plot)."""
     out = Path(out_dir)
     keys = _numeric(history)
-    _write_csv(out / CSV_NAME, history, keys)
-    _write_png(out / PNG_NAME, history, keys, title)
+    _write_csv(out / CSV_NAME, history, keys, chosen_epoch)
+    _write_png(out / PNG_NAME, history, keys, title, chosen_epoch)
     _write_rrd(out / RRD_NAME, history, keys, title)
 
 
-def _write_csv(path: Path, history: Sequence[dict[str, Any]], keys: list[str]) -> None:
+def _write_csv(path: Path, history: Sequence[dict[str, Any]], keys: list[str], chosen_epoch: int | None) -> None:
     def write(tmp: Path) -> None:
         with tmp.open("w", newline="", encoding="utf-8") as f:
             writer = csv.writer(f)
-            writer.writerow(["epoch", *keys])
+            writer.writerow(["epoch", "chosen", *keys])
             for row in history:
-                writer.writerow([row.get("epoch"), *(row.get(k, "") for k in keys)])
+                writer.writerow(
+                    [row.get("epoch"), int(row.get("epoch") == chosen_epoch), *(row.get(k, "") for k in keys)]
+                )
 
     atomic_write(path, write)
 
 
-def _write_png(path: Path, history: Sequence[dict[str, Any]], keys: list[str], title: str) -> None:
+def _write_png(
+    path: Path, history: Sequence[dict[str, Any]], keys: list[str], title: str, chosen_epoch: int | None
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    losses = [
-        k for k in keys if (k.startswith(("train_", "test_")) and not _is_metric(k) and not k.endswith("seconds"))
-    ]
+    losses = [k for k in keys if (k.startswith(("train_", "val_")) and not _is_metric(k) and not k.endswith("seconds"))]
     shares = [k for k in keys if k.startswith(_SHARE_PREFIXES)]
     errors = [k for k in keys if k.startswith(_ERROR_PREFIXES)]
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
     epochs = [row.get("epoch") for row in history]
     for ax, group, label in (
         (axes[0], losses, "loss (log scale)"),
-        (axes[1], shares, "test share (0–1)"),
-        (axes[2], errors, "test error (steps)"),
+        (axes[1], shares, "validation share (0–1)"),
+        (axes[2], errors, "validation error (steps)"),
     ):
         for key in group:
             values = [row.get(key, math.nan) for row in history]
             ax.plot(epochs, values, marker="o", ls="--" if key.startswith("train_") else "-", label=key)
+        if chosen_epoch is not None:
+            ax.axvline(chosen_epoch, color="k", lw=0.8, alpha=0.6, label=f"kept: epoch {chosen_epoch}")
         ax.set_xlabel("epoch")
         ax.set_ylabel(label)
         if group:

@@ -6,7 +6,8 @@ at fewer context frames (ViKiNG: none) gets the most recent ones of the same sam
 models see identical (current, goal, label) sets and their Table I rows are comparable.
 
 The split is by recording (data_dir/split.json, see hybridnav.data.split): pieces that a reader
-cut out of one file at bad rows share a recording and always land on the same side.
+cut out of one file at bad rows share a recording and always land on the same side. Training reads
+the train and validation sides only; the test side is Table I's (eval/offline.py).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +35,7 @@ log = logging.getLogger("hybridnav.data")
 CONTEXT_SIZE = 5  # the paper's P: every sample has 5 context frames, whatever the model uses
 MAX_DISTANCE = 20  # far/close goes to 20 steps (Table I)
 HORIZON = 5
+VAL_SEED = 1  # validation goals: fixed, whatever the training seed
 DATASETS = ("recon-hdf5", "generated", "visualnav")
 
 
@@ -65,11 +68,20 @@ def recording(name: str) -> str:
     return name.split("#", 1)[0]
 
 
-def split_trajectories(
-    data_dir: str | Path, trajectories: list[Trajectory], test_fraction: float = 0.2, seed: int = 0
-) -> tuple[list[Trajectory], list[Trajectory]]:
-    """(train, test) by recording, using (or creating) data_dir/split.json. Trajectories too short for any
-    sample are left out with a warning: they would count as a recording in the split and give nothing."""
+@dataclass(frozen=True)
+class SplitTrajectories:
+    """The data dir's trajectories on the three sides of its split.json (hybridnav.data.split)."""
+
+    train: list[Trajectory]
+    val: list[Trajectory]
+    test: list[Trajectory]
+
+
+def split_trajectories(data_dir: str | Path, trajectories: list[Trajectory]) -> SplitTrajectories:
+    """Train, validation and test trajectories by recording, using (or creating) data_dir/split.json.
+
+    Trajectories too short for any sample are left out with a warning: they would count as a recording in
+    the split and give nothing. The split's seed is the file's, never a training seed."""
     need = frames_needed(CONTEXT_SIZE, HORIZON)
     short = [t.name for t in trajectories if len(t) < need]
     if short:
@@ -82,16 +94,16 @@ def split_trajectories(
         )
         trajectories = [t for t in trajectories if len(t) >= need]
     names = sorted({recording(t.name) for t in trajectories})
-    split = load_or_create_split(data_dir, names, test_fraction, seed)
-    test_names = set(split.test)
-    train = [t for t in trajectories if recording(t.name) in set(split.train)]
-    test = [t for t in trajectories if recording(t.name) in test_names]
-    if not train or not test:
+    split = load_or_create_split(data_dir, names)
+    side = {name: which for which in ("train", "val", "test") for name in getattr(split, which)}
+    pick = lambda which: [t for t in trajectories if side.get(recording(t.name)) == which]  # noqa: E731
+    out = SplitTrajectories(pick("train"), pick("val"), pick("test"))
+    if not out.train or not out.test:
         raise HybridnavError(
-            f"{Path(data_dir) / 'split.json'}: the split leaves {len(train)} train and {len(test)} "
+            f"{Path(data_dir) / 'split.json'}: the split leaves {len(out.train)} train and {len(out.test)} "
             f"test trajectories; a dataset needs at least two recordings"
         )
-    return train, test
+    return out
 
 
 def subsample(n: int, limit: int | None) -> np.ndarray:
@@ -115,38 +127,40 @@ def fit_context(batch: dict[str, Any], context_size: int) -> dict[str, Any]:
 
 
 class LocalTrainingData:
-    """Train and test SampleIndexes; shuffled per (epoch, seed), the test split in a fixed order."""
+    """Train and validation SampleIndexes; shuffled per (epoch, seed), validation in a fixed order."""
 
     def __init__(
         self,
         train: SampleIndex,
-        test: SampleIndex,
+        val: SampleIndex,
         model_context: int = CONTEXT_SIZE,
         max_train_samples: int | None = None,
-        max_test_samples: int | None = None,
+        max_val_samples: int | None = None,
         neighbour_run: int = 1,
     ) -> None:
         if neighbour_run < 1:
             raise HybridnavError(f"--neighbour-run must be ≥ 1 (1 shuffles single samples), got {neighbour_run}")
-        self.train, self.test = train, test
+        self.train, self.val = train, val
         self.model_context = model_context
         self.neighbour_run = neighbour_run
         self.train_ids = subsample(len(train), max_train_samples)
-        self.test_ids = subsample(len(test), max_test_samples)
-        if len(self.train_ids) < 2 or len(self.test_ids) < 1:
+        self.val_ids = subsample(len(val), max_val_samples)
+        if len(self.train_ids) < 2 or len(self.val_ids) < 1:
             raise HybridnavError(
-                f"the split gives {len(self.train_ids)} train and {len(self.test_ids)} test samples; "
+                f"the split gives {len(self.train_ids)} train and {len(self.val_ids)} validation samples; "
                 f"trajectories need more than {CONTEXT_SIZE + HORIZON} frames, add data"
             )
 
     @classmethod
     def from_trajectories(
-        cls, train: list[Trajectory], test: list[Trajectory], seed: int = 0, horizon: int = HORIZON, **kwargs: Any
+        cls, train: list[Trajectory], val: list[Trajectory], seed: int = 0, horizon: int = HORIZON, **kwargs: Any
     ) -> LocalTrainingData:
         """Samples with waypoint labels `horizon` steps long (the model's own; Table I scores distance only,
-        on HORIZON-step samples, so models of any horizon share its pairs)."""
+        on HORIZON-step samples, so models of any horizon share its pairs). The training goals are drawn
+        with the training seed; the validation goals with a fixed one, so every seed is scored on the same
+        samples."""
         index = dict(context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=horizon)
-        return cls(SampleIndex(train, seed=seed, **index), SampleIndex(test, seed=seed + 1, **index), **kwargs)
+        return cls(SampleIndex(train, seed=seed, **index), SampleIndex(val, seed=VAL_SEED, **index), **kwargs)
 
     def _batch(self, index: SampleIndex, ids: np.ndarray) -> dict[str, torch.Tensor]:
         return fit_context(index.batch(ids), self.model_context)
@@ -178,6 +192,6 @@ class LocalTrainingData:
             if len(chunk) >= 2:
                 yield self._batch(self.train, np.asarray(chunk))
 
-    def test_batches(self, batch_size: int) -> Iterator[dict[str, torch.Tensor]]:
-        for chunk in batches_of(self.test_ids.tolist(), batch_size):
-            yield self._batch(self.test, np.asarray(chunk))
+    def val_batches(self, batch_size: int) -> Iterator[dict[str, torch.Tensor]]:
+        for chunk in batches_of(self.val_ids.tolist(), batch_size):
+            yield self._batch(self.val, np.asarray(chunk))

@@ -20,7 +20,7 @@ class Profile:
     batch_size: int
     lr: float
     max_train_samples: int | None  # None: every sample of the split
-    max_test_samples: int | None
+    max_val_samples: int | None
     models: dict[str, dict[str, Any]] = field(default_factory=dict)  # constructor kwargs per model name
     data: dict[str, dict[str, Any]] = field(default_factory=dict)  # TrainingData kwargs per model name
     model_epochs: dict[str, int] = field(default_factory=dict)  # per-model epochs, overriding `epochs`
@@ -40,7 +40,7 @@ class Profile:
 
 PROFILES: dict[str, Profile] = {
     # Dual-BEV Nav, Sec. IV: Adam, lr 5e-4, batch 32, 30 epochs; published model sizes.
-    "paper": Profile("paper", epochs=30, batch_size=32, lr=5e-4, max_train_samples=None, max_test_samples=None),
+    "paper": Profile("paper", epochs=30, batch_size=32, lr=5e-4, max_train_samples=None, max_val_samples=None),
     # Minutes on a 2-core CPU: narrow encoders, a few dozen samples, 2 epochs. Not for reported tables.
     "quick": Profile(
         "quick",
@@ -48,7 +48,7 @@ PROFILES: dict[str, Profile] = {
         batch_size=8,
         lr=5e-4,
         max_train_samples=64,
-        max_test_samples=32,
+        max_val_samples=32,
         models={
             "gnm": {"width_mult": 0.25, "last_channel": 128, "obs_encoding_size": 64, "goal_encoding_size": 64},
             "viking": {
@@ -81,7 +81,7 @@ PROFILES["small"] = Profile(
     batch_size=16,
     lr=1e-3,
     max_train_samples=512,
-    max_test_samples=128,
+    max_val_samples=128,
     models=PROFILES["quick"].models,
     data={"gbpm": {"tile": 64, "tiles_per_epoch": 128}},
 )
@@ -107,7 +107,7 @@ PROFILES["cpu"] = Profile(
     batch_size=32,
     lr=1e-3,
     max_train_samples=None,
-    max_test_samples=1024,
+    max_val_samples=1024,
     lr_schedule="cosine",
     neighbour_run=8,
     image_size=(64, 48),

@@ -1,7 +1,10 @@
 """One trainer for every learned model (LBPM, GNM, ViKiNG, GBPM), so they are trained the same way.
 
 A model only has to provide `loss(batch) -> (scalar, parts)` and `config()`; data only has to follow
-TrainingData. Each epoch ends with a test evaluation and an atomic checkpoint (see checkpoint.py).
+TrainingData. Each epoch ends with a validation evaluation and an atomic checkpoint (see checkpoint.py);
+the epoch with the best validation score (a Selection) is kept as the chosen checkpoint, the one every
+table and closed-loop run loads. The trainer never sees a test split: choosing an epoch on the figures
+it is then reported with would flatter it.
 
 Resume gives the same weights as an uninterrupted run because nothing depends on hidden state
 carried across epochs: the data order is a function of (epoch, seed), and the torch RNG (dropout,
@@ -15,7 +18,8 @@ import contextlib
 import json
 import math
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -43,7 +47,7 @@ Evaluate = Callable[[nn.Module, "TrainingData", torch.device], dict[str, float]]
 
 
 class TrainingData(Protocol):
-    """Train/test batches for one model; batches are dicts of CPU tensors.
+    """Train/validation batches for one model; batches are dicts of CPU tensors.
 
     Data whose batch order has settings of its own may also define `sampling() -> dict`; fit saves
     it with the run and refuses to resume with other values.
@@ -52,8 +56,8 @@ class TrainingData(Protocol):
     def train_batches(self, epoch: int, batch_size: int, seed: int) -> Iterable[Batch]:
         """This epoch's shuffled batches; the same (epoch, seed) must give the same batches."""
 
-    def test_batches(self, batch_size: int) -> Iterable[Batch]:
-        """The held-out split in a fixed order."""
+    def val_batches(self, batch_size: int) -> Iterable[Batch]:
+        """The validation split in a fixed order."""
 
     def num_train_batches(self, batch_size: int) -> int: ...
 
@@ -88,18 +92,37 @@ def evaluate_loss(
     bf16: bool = False,
     channels_last: bool = False,
 ) -> dict[str, float]:
-    """Mean loss and loss parts over the test split, weighted by batch size."""
+    """Mean loss and loss parts over the validation split, weighted by batch size."""
     model.eval()
     totals: dict[str, float] = {}
     count = 0
     with torch.no_grad(), autocast_context(device, bf16):
-        for batch in data.test_batches(batch_size):
+        for batch in data.val_batches(batch_size):
             n = _batch_len(batch)
             loss, parts = model.loss(to_device(batch, device, channels_last))
             for key, value in {"loss": float(loss), **{k: float(v) for k, v in parts.items()}}.items():
                 totals[key] = totals.get(key, 0.0) + value * n
             count += n
-    return {f"test_{k}": v / count for k, v in totals.items()} if count else {}
+    return {f"val_{k}": v / count for k, v in totals.items()} if count else {}
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Which per-epoch validation figure chooses the kept epoch; the earliest epoch wins a tie."""
+
+    metric: str = "val_loss"
+    higher_is_better: bool = False
+
+    def best(self, history: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
+        """The best epoch's record; None when no epoch has the metric (a history from before validation)."""
+        scored = [r for r in history if isinstance(r.get(self.metric), (int, float)) and math.isfinite(r[self.metric])]
+        if not scored:
+            return None
+        sign = 1.0 if self.higher_is_better else -1.0
+        return max(scored, key=lambda r: (sign * r[self.metric], -r["epoch"]))
+
+    def describe(self, record: dict[str, Any]) -> dict[str, Any]:
+        return {"metric": self.metric, "value": record[self.metric], "epoch": record["epoch"]}
 
 
 def _batch_len(batch: Batch) -> int:
@@ -140,7 +163,7 @@ def _resume(
             f"{state.checkpoint_dir}/trainer.json: resume needs the same settings ({diff}); "
             f"pass the saved values or use another --out directory"
         )
-    load_weights(model, out)
+    load_weights(model, state.checkpoint_dir)  # the last epoch, not the chosen one
     if state.optimizer is None:
         raise HybridnavError(
             f"{state.checkpoint_dir}: optimizer.pt missing, so resume cannot continue exactly; "
@@ -167,6 +190,7 @@ def fit(
     bf16: bool = False,
     channels_last: bool = False,
     lr_schedule: str = "constant",
+    select: Selection = Selection(),
 ) -> list[dict[str, Any]]:
     """Train with Adam (the paper's lr 5e-4, batch 32, 30 epochs), checkpointing every epoch.
 
@@ -175,7 +199,8 @@ def fit(
     (e.g. "gbpm"). evaluate(model, data, device) adds model-specific test metrics to the history.
     With resume, an existing checkpoint in out_dir is continued from its last complete epoch; the
     settings must match. bf16 autocast + channels_last roughly halve CPU step time (docs/facts.md)
-    but change the numbers, so they are part of the saved settings. Returns the per-epoch history.
+    but change the numbers, so they are part of the saved settings. `select` names the validation figure
+    that chooses the kept epoch (chosen.json). Returns the per-epoch history.
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise HybridnavError(f"fit: epochs ({epochs}), batch size ({batch_size}) and lr ({lr}) must be positive")
@@ -249,17 +274,31 @@ def fit(
                 model.eval()
                 with torch.no_grad():
                     record.update(evaluate(model, data, dev))
+            if not isinstance(record.get(select.metric), float) or not math.isfinite(record[select.metric]):
+                raise HybridnavError(
+                    f"{model_name}: epoch {epoch + 1} gave no finite {select.metric} to choose the kept epoch "
+                    f"by (got {record.get(select.metric)}); check the validation split of the data"
+                )
             history.append(record)
+            best = select.best(history)
             save_checkpoint(
                 out,
                 model,
                 model_name,
                 kind,
                 optimizer=optimizer,
-                trainer={**hyper, "settings": sorted(hyper), "epoch": epoch + 1, "epochs": epochs, "history": history},
+                trainer={
+                    **hyper,
+                    "settings": sorted(hyper),
+                    "epoch": epoch + 1,
+                    "epochs": epochs,
+                    "history": history,
+                    "selection": select.describe(best),
+                },
                 tag=f"epoch_{epoch + 1:04d}",
+                chosen=best is record,
             )
-            write_curves(out, history, f"{model_name} ({out})")
+            write_curves(out, history, f"{model_name} ({out})", chosen_epoch=best["epoch"])
             print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items()))
     model.eval()
     return history
