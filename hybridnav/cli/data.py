@@ -1,4 +1,4 @@
-"""`hybridnav data generate` and `hybridnav data inspect`."""
+"""`hybridnav data generate`, `hybridnav data inspect` and `hybridnav data import-bag`."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import inspect
 from pathlib import Path
 
 from hybridnav.cli.params import count, key_value
+from hybridnav.data.bags.topics import topic_keys
 from hybridnav.errors import HybridnavError
 from hybridnav.outputs import check_output_dir
 
@@ -50,8 +51,29 @@ def run_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_import_bag(args: argparse.Namespace) -> int:
+    if args.keys:
+        from hybridnav.data.bags.topics import TopicsFile
+        from hybridnav.eval.schema_doc import attribute_docs, key_table
+        from hybridnav.schema import schema_of
+
+        print("\n".join(key_table(schema_of(TopicsFile), attribute_docs(TopicsFile))))
+        return 0
+    if not args.bags or args.topics is None or args.out is None:
+        raise HybridnavError("import-bag needs BAG..., --topics FILE.toml and --out DIR (see --help)")
+    from hybridnav.data.bags.importer import import_bags
+    from hybridnav.data.bags.topics import load_topics
+
+    topics = load_topics(args.topics)
+    out = check_output_dir(args.out)
+    for summary in import_bags([Path(b) for b in args.bags], topics, out):
+        print("\n".join(summary.lines()))
+    print(f"check with `hybridnav data inspect {out}`")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("data", help="generate and inspect datasets")
+    p = sub.add_parser("data", help="generate, inspect and import datasets")
     verbs = p.add_subparsers(dest="verb", required=True)
     g = verbs.add_parser("generate", help="explore worlds and write RECON-format trajectories (resumable)")
     g.add_argument("--out", required=True, help="output directory (rerun the same command to resume)")
@@ -80,3 +102,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     i.add_argument("--image-width", type=count, default=128)
     i.add_argument("--image-height", type=count, default=96)
     i.set_defaults(func=run_inspect)
+    b = verbs.add_parser(
+        "import-bag",
+        help="convert ROS 1 / ROS 2 bags into RECON-format .hdf5 files",
+        description="Resample each bag's camera, odometry and GNSS (and optionally IMU and cmd_vel) to rate_hz, "
+        "undistort the camera, cut the recording at dropped frames, odometry gaps and bad GNSS fixes, and write "
+        "RECON files that `data inspect`, the trainers and `eval offline` read.",
+        epilog=f"topics file keys: {', '.join(topic_keys())}. Required: camera, camera_info, odometry, gnss. "
+        "Their types, defaults, ranges and meanings: `hybridnav data import-bag --keys` (or docs/data.md).",
+    )
+    b.add_argument("bags", nargs="*", metavar="BAG", help="ROS 1 .bag file or ROS 2 bag folder (sqlite3 or MCAP)")
+    b.add_argument("--topics", help="TOML file naming the bag's topics (keys below)")
+    b.add_argument("--out", help="output directory for the .hdf5 files")
+    b.add_argument("--keys", action="store_true", help="print the topics file's key reference (Markdown) and exit")
+    b.set_defaults(func=run_import_bag)
