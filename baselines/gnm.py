@@ -28,7 +28,15 @@ from hybridnav.data.batch import gather
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.models.export import ExportableModule
-from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames, waypoint_targets
+from hybridnav.models.heads import (
+    DistanceMean,
+    DistanceStd,
+    actions_from_raw,
+    check_frames,
+    masked_mse,
+    propose_frames,
+    waypoint_targets,
+)
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.schema import Count, Fraction, ImageSize, Positive, Range, WidthMult, checked
 from hybridnav.types import Candidates, DecisionInput
@@ -48,6 +56,8 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         goal_encoding_size: Count = 1024,
         alpha: Fraction = 0.5,
         distance_weight: Positive = 1e-2,
+        distance_mean: DistanceMean = 0.0,
+        distance_std: DistanceStd = 1.0,
         waypoint_spacing: Positive = 0.25,
         image_width: ImageSize = 128,
         image_height: ImageSize = 96,
@@ -57,6 +67,7 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         self.context_size = context_size
         self.horizon = horizon
         self.alpha, self.distance_weight = alpha, distance_weight
+        self.distance_mean, self.distance_std = distance_mean, distance_std
         self.waypoint_spacing = waypoint_spacing
         self.image_width, self.image_height = image_width, image_height
         self.obs_encoder = MobileNetEncoder(context_size + 1, width_mult, last_channel)
@@ -89,7 +100,9 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         obs = self.compress_obs(self.obs_encoder(obs_stack))
         goal_feat = self.compress_goal(self.goal_encoder(torch.cat([obs_stack, goal], dim=1)))
         z = self.trunk(torch.cat([obs, goal_feat], dim=1))
-        return self.distance_head(z).squeeze(-1), actions_from_raw(self.action_head(z), self.horizon)
+        return (self.distance_mean + self.distance_std * self.distance_head(z).squeeze(-1)), actions_from_raw(
+            self.action_head(z), self.horizon
+        )
 
     def _inputs(self, batch: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
         check_frames(batch["frames"], self.image_width, self.image_height, "gnm")

@@ -29,7 +29,15 @@ from torch import nn
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.models.export import ExportableModule
-from hybridnav.models.heads import actions_from_raw, check_frames, masked_mse, propose_frames, waypoint_targets
+from hybridnav.models.heads import (
+    DistanceMean,
+    DistanceStd,
+    actions_from_raw,
+    check_frames,
+    masked_mse,
+    propose_frames,
+    waypoint_targets,
+)
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
 from hybridnav.schema import Count, Fraction, ImageSize, NonNegative, Positive, Range, WidthMult, checked
@@ -53,6 +61,8 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
         beta: NonNegative = 1e-3,
         alpha: Fraction = 0.5,
         distance_weight: Positive = 1e-2,
+        distance_mean: DistanceMean = 0.0,
+        distance_std: DistanceStd = 1.0,
         waypoint_spacing: Positive = 0.25,
         offset_scale: Positive = 5.0,
         image_width: ImageSize = 128,
@@ -62,6 +72,7 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
         self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         self.horizon, self.beta, self.alpha = horizon, beta, alpha
         self.distance_weight = distance_weight
+        self.distance_mean, self.distance_std = distance_mean, distance_std
         self.waypoint_spacing, self.offset_scale = waypoint_spacing, offset_scale
         self.image_width, self.image_height = image_width, image_height
         self.obs_encoder = MobileNetEncoder(1, width_mult, last_channel)
@@ -100,7 +111,7 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
         """→ distance (B,), actions (B, H, 4) in spacing units, offset (B, 2) in offset_scale units."""
         h = self.decoder(torch.cat([obs_feat, z], dim=1))
         return (
-            self.distance_head(h).squeeze(-1),
+            (self.distance_mean + self.distance_std * self.distance_head(h).squeeze(-1)),
             actions_from_raw(self.action_head(h), self.horizon),
             self.offset_head(h),
         )

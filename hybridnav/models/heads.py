@@ -6,13 +6,18 @@ waypoints identically: a difference in Table I then comes from the models, not t
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from hybridnav.errors import HybridnavError
+from hybridnav.schema import Range
+
+# The distance heads of GNM and ViKiNG predict (d − mean) / std; the published models are mean 0, std 1.
+DistanceMean = Annotated[float, Range(ge=0, le=100, why="temporal steps the distance head's zero stands for")]
+DistanceStd = Annotated[float, Range(gt=0, le=100, why="temporal steps one unit of the distance head stands for")]
 
 
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
