@@ -8,6 +8,7 @@ GNSS at 5 Hz with a stretch of bad fixes, an IMU at 50 Hz and commands at 10 Hz.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -98,8 +99,16 @@ def quaternion(roll: float, pitch: float, yaw: float) -> dict:
     }
 
 
-def recording(ts: Any, compressed: bool, gnss_bad: str) -> list[tuple[str, str, float, Any]]:
-    """(topic, type, time, message) of the whole recording."""
+def recording(
+    ts: Any,
+    compressed: bool,
+    gnss_bad: str,
+    picture: Callable[[int], np.ndarray] = image,
+    intrinsics: list[float] = K,
+    lens: tuple[str, list[float]] = ("plumb_bob", [0.0] * 5),
+) -> list[tuple[str, str, float, Any]]:
+    """(topic, type, time, message) of the whole recording; image j is picture(j), through intrinsics and lens."""
+    height, width = picture(0).shape[:2]
     msgs = []
     for k in range(int(DURATION * 20) + 1):
         t = 0.05 + k / 20  # odometry starts after the camera, so frames fall between images
@@ -118,21 +127,21 @@ def recording(ts: Any, compressed: bool, gnss_bad: str) -> list[tuple[str, str, 
             continue
         h = header(T0 + t, "camera_optical")
         if compressed:
-            ok, buf = cv2.imencode(".png", cv2.cvtColor(image(j), cv2.COLOR_RGB2BGR))
+            ok, buf = cv2.imencode(".png", cv2.cvtColor(picture(j), cv2.COLOR_RGB2BGR))
             msg = build(ts, "sensor_msgs/msg/CompressedImage", header=h, format="png", data=buf.reshape(-1))
             kind = "sensor_msgs/msg/CompressedImage"
         else:
-            raw = image(j).reshape(-1)
+            raw = picture(j).reshape(-1)
             msg = build(
-                ts, "sensor_msgs/msg/Image", header=h, height=SIZE[1], width=SIZE[0], encoding="rgb8",
-                step=SIZE[0] * 3, data=raw,
+                ts, "sensor_msgs/msg/Image", header=h, height=height, width=width, encoding="rgb8",
+                step=width * 3, data=raw,
             )  # fmt: skip
             kind = "sensor_msgs/msg/Image"
         msgs.append((TOPICS["camera"], kind, t, msg))
         d, k_name = ("D", "K") if "D" in ts.types["sensor_msgs/msg/CameraInfo"].__dataclass_fields__ else ("d", "k")
         info = build(
-            ts, "sensor_msgs/msg/CameraInfo", header=h, height=SIZE[1], width=SIZE[0],
-            distortion_model="plumb_bob", **{d: np.zeros(5), k_name: K},
+            ts, "sensor_msgs/msg/CameraInfo", header=h, height=height, width=width,
+            distortion_model=lens[0], **{d: lens[1], k_name: intrinsics},
         )  # fmt: skip
         msgs.append((TOPICS["camera_info"], "sensor_msgs/msg/CameraInfo", t, info))
     for k in range(int(DURATION * 5) + 1):
@@ -277,33 +286,61 @@ def _distorted(reference: np.ndarray, k: np.ndarray, d: np.ndarray, fisheye: boo
     return cv2.remap(reference, src[..., 0], src[..., 1], cv2.INTER_LINEAR)
 
 
-@pytest.mark.parametrize(
-    ("model", "d"),
-    [("plumb_bob", [-0.25, 0.08, 0.001, -0.001, 0.0]), ("equidistant", [0.05, -0.02, 0.01, -0.003])],
-)
-def test_a_distorted_image_undistorts_to_the_pinhole_reference(model: str, d: list[float]) -> None:
-    w, h = 320, 240
-    k = np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]])
-    dots = [(40.0, 40.0), (280.0, 50.0), (60.0, 200.0), (270.0, 190.0), (160.0, 120.0), (100.0, 150.0)]
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
-    reference = sum(255 * np.exp(-((xx - u) ** 2 + (yy - v) ** 2) / 8.0) for u, v in dots)
-    reference = np.clip(reference, 0, 255).astype(np.uint8)
-    d_arr = np.asarray(d, dtype=np.float64)
-    distorted = _distorted(reference, k, d_arr, model == "equidistant")
-    info = type("Info", (), {"k": k.reshape(-1), "d": d_arr, "distortion_model": model, "width": w, "height": h})()
-    fixed = undistorter(Path("x.bag"), "/camera_info", info)(distorted)
+DOTS_K = np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]])
+DOTS = [(40.0, 40.0), (280.0, 50.0), (60.0, 200.0), (270.0, 190.0), (160.0, 120.0), (100.0, 150.0)]
+LENSES = [("plumb_bob", [-0.25, 0.08, 0.001, -0.001, 0.0]), ("equidistant", [0.05, -0.02, 0.01, -0.003])]
 
-    def centroid(img: np.ndarray, u: float, v: float) -> float:
-        """Distance (px) from (u, v) to the brightness centroid of the window around it."""
+
+def dots(distortion: tuple[str, list[float]] | None = None) -> np.ndarray:
+    """A 320x240 grey image of Gaussian dots at DOTS through the DOTS_K pinhole, or through a distorting lens."""
+    yy, xx = np.mgrid[0:240, 0:320].astype(np.float64)
+    reference = np.clip(sum(255 * np.exp(-((xx - u) ** 2 + (yy - v) ** 2) / 8.0) for u, v in DOTS), 0, 255)
+    reference = reference.astype(np.uint8)
+    if distortion is None:
+        return reference
+    model, d = distortion
+    return _distorted(reference, DOTS_K, np.asarray(d, dtype=np.float64), model == "equidistant")
+
+
+def dot_offsets(img: np.ndarray) -> list[float]:
+    """Distance (px) from each of DOTS to the brightness centroid of the window around it."""
+    yy, xx = np.mgrid[0 : img.shape[0], 0 : img.shape[1]].astype(np.float64)
+    offsets = []
+    for u, v in DOTS:
         win = (slice(int(v) - 6, int(v) + 7), slice(int(u) - 6, int(u) + 7))
         weight = img[win].astype(np.float64)
-        if weight.sum() == 0:
-            return math.inf
-        return math.hypot((weight * xx[win]).sum() / weight.sum() - u, (weight * yy[win]).sum() / weight.sum() - v)
+        total = weight.sum()
+        cu, cv_ = ((weight * xx[win]).sum() / total, (weight * yy[win]).sum() / total) if total else (math.inf,) * 2
+        offsets.append(math.hypot(cu - u, cv_ - v))
+    return offsets
 
-    assert max(centroid(distorted, u, v) for u, v in dots) > 3.0, "the lens barely moves the dots: no test"
-    for u, v in dots:
-        assert centroid(fixed, u, v) < 1.0, (model, u, v)
+
+@pytest.mark.parametrize(("model", "d"), LENSES)
+def test_a_distorted_image_undistorts_to_the_pinhole_reference(model: str, d: list[float]) -> None:
+    distorted = dots((model, d))
+    info = type("Info", (), {"k": DOTS_K.reshape(-1), "d": np.asarray(d), "distortion_model": model})()
+    fixed = undistorter(Path("x.bag"), "/camera_info", info)(distorted)
+    assert max(dot_offsets(distorted)) > 3.0, "the lens barely moves the dots: no test"
+    assert max(dot_offsets(fixed)) < 1.0, model
+
+
+@pytest.mark.parametrize(("model", "d"), LENSES)
+def test_a_distorted_bag_is_imported_undistorted(model: str, d: list[float], tmp_path: Path, capsys) -> None:
+    """Through the whole import: ROS 1's CameraInfo (upper-case D and K), JPEG, the stored pinhole model."""
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    seen = np.repeat(dots((model, d))[..., None], 3, axis=-1)
+    msgs = recording(
+        ts, False, "status", picture=lambda j: seen, intrinsics=DOTS_K.reshape(-1).tolist(), lens=(model, d)
+    )
+    bag = write_bag(tmp_path / "lens.bag", 1, msgs, ts)
+    out = tmp_path / "out"
+    code, _, err = run(
+        ["data", "import-bag", str(bag), "--topics", str(topics_file(tmp_path / "t.toml")), "--out", str(out)], capsys
+    )
+    assert code == 0, err
+    rec = read_recon(sorted(out.iterdir())[0])
+    assert (rec.camera.width, rec.camera.height, rec.camera.fx, rec.camera.cx) == (320, 240, 200.0, 160.0)
+    assert max(dot_offsets(decode_jpeg(rec.jpeg[0])[..., 1])) < 1.0
 
 
 def _one_line_error(argv: list[str], capsys, out: Path) -> str:
