@@ -21,7 +21,14 @@ from hybridnav.schema import is_path, schema_of
 
 # Components whose `checkpoint` must hold the model they are declared as, and the kinds it may be saved as.
 DECLARED_KINDS = {"local_model": ("local_model",), "global_model": ("global_model", "network")}
-LOCATION_ONLY = ("path", "checkpoint_dir", "epoch", "epochs", "selection")  # provenance that does not change results
+LOCATION_ONLY = (
+    "path",
+    "checkpoint_dir",
+    "epoch",
+    "epochs",
+    "selection",
+    "seed",
+)  # provenance that does not change results
 
 
 def _missing(path: str, where: str, fix: str) -> HybridnavError:

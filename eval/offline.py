@@ -48,6 +48,7 @@ from hybridnav.eval.provenance import (
     provenance_line,
     require_model,
 )
+from hybridnav.eval.seeds import group_summary, seed_label, seed_table
 from hybridnav.eval.stats import bootstrap_ci
 from hybridnav.eval.table import fmt_interval, markdown_table
 from hybridnav.interfaces import require_learned
@@ -203,18 +204,19 @@ def distance_metrics(model: nn.Module, data: LocalTrainingData, device: torch.de
     return out
 
 
-def parse_models(specs: Sequence[str]) -> dict[str, Path]:
-    """NAME=CKPT_DIR pairs → ordered dict; a bare CKPT_DIR is labelled by its registry name."""
-    models: dict[str, Path] = {}
+def parse_models(specs: Sequence[str]) -> dict[str, list[Path]]:
+    """NAME=CKPT_DIR pairs → ordered dict of checkpoint lists; a bare CKPT_DIR is labelled by its registry
+    name. A label given several times names one checkpoint per training seed of the same model."""
+    models: dict[str, list[Path]] = {}
     for spec in specs:
         label, sep, path = spec.partition("=")
         if not sep:
             label, path = read_config(spec)["name"], spec
         if not label or not path:
             raise HybridnavError(f"--models '{spec}': expected NAME=CHECKPOINT_DIR, e.g. gnm=runs/gnm")
-        if label in models:
-            raise HybridnavError(f"--models: label '{label}' given twice; give each checkpoint its own label")
-        models[label] = Path(path)
+        if Path(path) in models.get(label, []):
+            raise HybridnavError(f"--models: {label}={path} given twice; name each checkpoint once")
+        models.setdefault(label, []).append(Path(path))
     if not models:
         raise HybridnavError("--models: give at least one NAME=CHECKPOINT_DIR")
     return models
@@ -242,6 +244,8 @@ def write_tables(rows: dict[str, dict[str, Any]], out: Path, notes: list[str]) -
     lines += markdown_table(["model", *(HEADERS[c] for c in COLUMNS), "paper (far/close, ≤3, ≤2, ≤1)"], cells)
     lines += ["", "Figures are percent with 95% bootstrap intervals over test recordings.", ""]
     lines += [f"- {note}" for note in notes]
+    seeds = group_summary(rows, COLUMNS)
+    lines += seed_table(seeds, COLUMNS, HEADERS)
     lines += ["", "Checkpoints:", ""]
     lines += [
         f"- {label}: {provenance_line(CheckpointProvenance(**rows[label]['provenance']))}; "
@@ -256,7 +260,7 @@ def write_tables(rows: dict[str, dict[str, Any]], out: Path, notes: list[str]) -
             ["model", "registry_name"]
             + [f"{c}{s}" for c in COLUMNS for s in ("", "_low", "_high")]
             + [f"paper_{c}" for c in COLUMNS]
-            + ["n_pairs", "n_samples", "checkpoint", "epoch", "weights_sha256"]
+            + ["n_pairs", "n_samples", "checkpoint", "epoch", "weights_sha256", "train_seed"]
         )
         for label in order:
             row, paper = rows[label], PAPER.get(rows[label]["registry_name"], {})
@@ -266,44 +270,75 @@ def write_tables(rows: dict[str, dict[str, Any]], out: Path, notes: list[str]) -
                 + [f"{v:.4f}" for c in COLUMNS for v in row[c]]
                 + [paper.get(c, "") for c in COLUMNS]
                 + [row["n_pairs"], row["n_samples"]]
-                + [prov["checkpoint_dir"], prov["epoch"], prov["weights_sha256"][:SHORT_HASH]]
+                + [prov["checkpoint_dir"], prov["epoch"], prov["weights_sha256"][:SHORT_HASH], prov.get("seed", "")]
             )
     (out / "table1.json").write_text(
-        json.dumps({"rows": {k: rows[k] for k in order}, "notes": notes}, indent=2, default=str), encoding="utf-8"
+        json.dumps({"rows": {k: rows[k] for k in order}, "seeds": seeds, "notes": notes}, indent=2, default=str),
+        encoding="utf-8",
     )
+
+
+def _row_labels(models: dict[str, list[Path]], provs: dict[Path, CheckpointProvenance]) -> dict[str, tuple[str, Path]]:
+    """Table row label → (group label, checkpoint). One checkpoint keeps its label; several become one row
+    per training seed, each of which must hold the same model, trained with a different seed."""
+    out: dict[str, tuple[str, Path]] = {}
+    for label, paths in models.items():
+        if len(paths) == 1:
+            out[label] = (label, paths[0])
+            continue
+        names_seen = {provs[p].name for p in paths}
+        if len(names_seen) > 1:
+            raise HybridnavError(
+                f"--models {label}=…: the checkpoints hold {', '.join(sorted(names_seen))}; one label's "
+                "checkpoints are training seeds of one model, give the others their own labels"
+            )
+        for path in paths:
+            row = seed_label(label, provs[path].seed)
+            if row in out:
+                raise HybridnavError(
+                    f"--models {label}={path}: a second checkpoint trained with seed {provs[path].seed}; "
+                    f"one label's checkpoints must differ in their training seed"
+                )
+            out[row] = (label, path)
+    return out
 
 
 def run_offline(
     data_dir: str | Path,
-    models: dict[str, Path],
+    models: dict[str, Path] | dict[str, list[Path]],
     out_dir: str | Path,
     dataset: str | None = None,
     device: str = "auto",
     seed: int = 0,
 ) -> dict[str, dict[str, Any]]:
-    """Score every checkpoint on the data dir's test split and write Table I; returns the rows."""
+    """Score every checkpoint on the data dir's test split and write Table I; returns the rows. A label
+    with a list of checkpoints (one per training seed) gives a row per seed and their mean."""
     dev = resolve_device(device)
-    provs = {label: checkpoint_provenance(path) for label, path in models.items()}  # before reading the dataset
+    models = {k: [Path(p) for p in v] if isinstance(v, (list, tuple)) else [Path(v)] for k, v in models.items()}
+    by_path = {p: checkpoint_provenance(p) for paths in models.values() for p in paths}  # before reading data
+    labels = _row_labels(models, by_path)
+    provs = {row: by_path[path] for row, (_, path) in labels.items()}
     for label, prov in provs.items():
+        path = labels[label][1]
         if prov.kind != "local_model":
             raise HybridnavError(
                 f"{prov.checkpoint_dir}/config.json: kind is '{prov.kind}', Table I "
                 "scores local models (lbpm, gnm, viking) only"
             )
-        declared = label.lower()  # a label that names a model (GNM, viking) claims to be it, paper figures and all
+        declared = labels[label][0].lower()  # a label that names a model (GNM, viking) claims to be it
         if declared in names("local_model"):
             require_model(
                 prov,
                 ("local_model",),
                 declared,
-                f"--models {label}={models[label]}",
-                f"pass {prov.name}={models[label]}, or a label that names no model (mine={models[label]})",
+                f"--models {labels[label][0]}={path}",
+                f"pass {prov.name}={path}, or a label that names no model (mine={path})",
             )
     # Each model reads the frames at the size it was trained at; samples and pairs depend only on the
     # trajectories' poses and lengths, so every model is still scored on the same pairs.
     by_size: dict[tuple[int, int], tuple[SampleIndex, FarClosePairs, list[Trajectory]]] = {}
     rows: dict[str, dict[str, Any]] = {}
-    for label, path in models.items():
+    for label, (group, path) in labels.items():
         prov = provs[label]
         size = (int(prov.config.get("image_width", 128)), int(prov.config.get("image_height", 96)))
         if size not in by_size:
@@ -319,6 +354,7 @@ def run_offline(
             **score_model(model, test_index, pairs, test, dev, label, seed),
             "registry_name": prov.name,
             "provenance": prov.to_dict(),
+            **({"group": group, "train_seed": prov.seed} if len(models[group]) > 1 else {}),
         }
     notes = [
         f"data: {data_dir} ({len(test)} test trajectories from {len({recording(t.name) for t in test})} "

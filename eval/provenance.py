@@ -32,6 +32,7 @@ class CheckpointProvenance:
     config: dict[str, Any]
     epochs: int | None = None  # the run's planned epochs
     selection: dict[str, Any] | None = None  # how the epoch was chosen: {"metric", "value", "epoch"}
+    seed: int | None = None  # the training seed
 
     @property
     def short_hash(self) -> str:
@@ -55,7 +56,7 @@ def checkpoint_provenance(path: str | Path) -> CheckpointProvenance:
     ckpt = resolve(path)
     meta = verify_checkpoint(ckpt)
     trainer = trainer_info(ckpt)
-    epoch, epochs, selection = trainer.get("epoch"), trainer.get("epochs"), trainer.get("selection")
+    epoch, epochs, selection, seed = (trainer.get(k) for k in ("epoch", "epochs", "selection", "seed"))
     return CheckpointProvenance(
         str(path),
         str(ckpt),
@@ -66,6 +67,7 @@ def checkpoint_provenance(path: str | Path) -> CheckpointProvenance:
         meta["config"],
         int(epochs) if isinstance(epochs, int) else None,
         selection if isinstance(selection, dict) and selection.get("epoch") == epoch else None,
+        int(seed) if isinstance(seed, int) else None,
     )
 
 

@@ -63,3 +63,27 @@ def geometric_mean_ci(
     """(geometric mean, low, high) of positive ratios: a bootstrap of the mean log, so 2× and ½× cancel."""
     est, lo, hi = bootstrap_ci(np.log(np.asarray(ratios, dtype=np.float64)), n_boot=n_boot, level=level, seed=seed)
     return float(np.exp(est)), float(np.exp(lo)), float(np.exp(hi))
+
+
+# Student's t quantile t(0.975, df) for small df; beyond the table the Cornish-Fisher expansion is within 0.1%.
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
+
+
+def t_quantile_975(df: int) -> float:
+    if df < 1:
+        raise ValueError(f"t quantile needs df >= 1, got {df}")
+    if df <= len(_T975):
+        return _T975[df - 1]
+    z = 1.959964
+    return z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
+
+
+def t_interval(values: np.ndarray) -> tuple[float, float, float]:
+    """(mean, low, high): the 95% Student-t interval of the mean. Across a few training seeds the spread
+    between runs is the quantity of interest, and a bootstrap over three values would understate it."""
+    values = np.asarray(values, dtype=np.float64)
+    mean = float(values.mean()) if values.size else float("nan")
+    if values.size < 2:
+        return mean, mean, mean
+    half = t_quantile_975(values.size - 1) * float(values.std(ddof=1)) / math.sqrt(values.size)
+    return mean, mean - half, mean + half

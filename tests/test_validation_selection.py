@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from test_train import TinyData, _fresh, _same, _weights
 
 from hybridnav.checkpoint import load_model, resolve
 from hybridnav.cli.main import main
@@ -17,7 +18,6 @@ from hybridnav.data.synthetic import drive, synthetic_record
 from hybridnav.eval.provenance import checkpoint_provenance, provenance_line
 from hybridnav.train.local_data import read_trajectories, recording, split_trajectories
 from hybridnav.train.trainer import Selection, fit
-from test_train import TinyData, _fresh, _same, _weights
 
 SCRIPTED = [0.55, 0.91, 0.74, 0.91]  # epoch 2 is best; epoch 4 only ties it, and the earlier epoch wins a tie
 

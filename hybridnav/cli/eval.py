@@ -117,7 +117,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         required=True,
         nargs="+",
         metavar="NAME=CKPT_DIR",
-        help="checkpoints to score, e.g. gnm=runs/gnm viking=runs/viking lbpm=runs/lbpm",
+        help="checkpoints to score, e.g. gnm=runs/gnm viking=runs/viking lbpm=runs/lbpm; a label given several "
+        "times names one checkpoint per training seed (a row per seed, and their mean with an interval)",
     )
     o.add_argument("--out", required=True, help="directory for table1.md, table1.csv and table1.json")
     o.add_argument(
@@ -127,7 +128,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="dataset format (default: detected)",
     )
     o.add_argument("--device", default="auto", help="auto (CUDA when available), cpu or cuda")
-    o.add_argument("--seed", type=int, default=0, help="split and sample seed; must match training (default 0)")
+    o.add_argument("--seed", type=int, default=0, help="seed of the test samples and far/close pairs (default 0)")
     o.set_defaults(func=run_offline)
 
     r = verbs.add_parser("run", help="closed-loop sweep: agents × scenarios × seeds into a resumable store")
