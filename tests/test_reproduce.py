@@ -40,6 +40,44 @@ def test_quick_plan_experiment_validates_once_checkpoints_exist(tmp_path):
     assert {a.name for a in experiment.agents} == {"ViKiNG", "GNM", "LBPM", "LBPM+GBPM"}
 
 
+def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all(tmp_path, monkeypatch):
+    """The commands `--train-seeds 3` issues (the sub-commands themselves are tested on their own)."""
+    import hybridnav.cli.reproduce as reproduce
+    import hybridnav.eval.report as report
+    import hybridnav.eval.sweep as sweep
+    from hybridnav.cli.main import main
+
+    issued: list[list[str]] = []
+    monkeypatch.setattr(reproduce, "_run", lambda parser, argv: issued.append(argv))
+    monkeypatch.setattr(
+        sweep,
+        "run_sweep",
+        lambda *a: {
+            "ran": 0,
+            "ok": 0,
+            "failed": 0,
+            "skipped": 0,
+            "total": 0,
+            "episodes_per_min": 0,
+            "failed_in_store": 0,
+        },
+    )
+    monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")
+    out = tmp_path / "r"
+    assert main(["reproduce", "--quick", "--out", str(out), "--seed", "4", "--train-seeds", "3"]) == 0
+    trained = [(a[1], a[a.index("--seed") + 1], a[a.index("--out") + 1]) for a in issued if a[0] == "train"]
+    assert trained[:4] == [(m, "4", str(out / m)) for m in ("viking", "gnm", "lbpm", "gbpm")]
+    assert ("gnm", "6", str(out / "gnm-seed6")) in trained and len(trained) == 4 + 2 * 3  # GBPM once
+    offline = next(a for a in issued if a[:2] == ["eval", "offline"])
+    models = offline[offline.index("--models") + 1 :]
+    assert [m for m in models if m.startswith("gnm=")] == [
+        f"gnm={out / 'gnm'}",
+        f"gnm={out / 'gnm-seed5'}",
+        f"gnm={out / 'gnm-seed6'}",
+    ]
+    assert "table1 (3 training seeds)" in json.loads((out / "reproduce.json").read_text())["stages"]
+
+
 @pytest.mark.slow
 def test_reproduce_quick_end_to_end(tmp_path):
     out = tmp_path / "quick"

@@ -17,7 +17,7 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
-from hybridnav.cli.params import count_or_zero
+from hybridnav.cli.params import count, count_or_zero
 from hybridnav.config import dump_toml, load_toml
 from hybridnav.data.files import atomic_write
 from hybridnav.errors import HybridnavError
@@ -78,6 +78,12 @@ def _run(parser: argparse.ArgumentParser, argv: list[str]) -> None:
     print(f"\n$ hybridnav {' '.join(argv)}", flush=True)
     args = parser.parse_args(argv)
     args.func(args)
+
+
+def model_dir(out: Path, model: str, seed: int, first_seed: int) -> Path:
+    """Where `reproduce` trains one model with one training seed: OUT/<model> for the plan's own seed (the
+    checkpoints the closed loop runs), OUT/<model>-seed<S> for the further seeds of --train-seeds."""
+    return out / (model if seed == first_seed else f"{model}-seed{seed}")
 
 
 def experiment_with_checkpoints(name: str, out: Path, terrain: str) -> dict[str, Any]:
@@ -169,23 +175,27 @@ def run(args: argparse.Namespace) -> int:
         *[a for key, value in plan.explore_params for a in ("--explore-param", f"{key}={value}")],
     ]
     log.run("data", lambda: _run(args.parser, generate))
-    for model in (*LOCAL_MODELS, "gbpm"):
-        train = [
-            "train",
-            model,
-            "--data",
-            str(data),
-            "--out",
-            str(out / model),
-            "--seed",
-            str(args.seed),
-            "--device",
-            args.device,
-            "--profile",
-            plan.train_profile,
-        ]
-        log.run(f"train {model}", lambda train=train: _run(args.parser, train))
-    if log.done("table1"):
+    seeds = [args.seed + k for k in range(args.train_seeds)]
+    for seed in seeds:  # GBPM only once: Table I scores local models, and the closed loop runs the first seed
+        for model in (*LOCAL_MODELS, "gbpm") if seed == args.seed else LOCAL_MODELS:
+            train = [
+                "train",
+                model,
+                "--data",
+                str(data),
+                "--out",
+                str(model_dir(out, model, seed, args.seed)),
+                "--seed",
+                str(seed),
+                "--device",
+                args.device,
+                "--profile",
+                plan.train_profile,
+            ]
+            stage = f"train {model}" + ("" if seed == args.seed else f" seed {seed}")
+            log.run(stage, lambda train=train: _run(args.parser, train))
+    table1 = "table1" if len(seeds) == 1 else f"table1 ({len(seeds)} training seeds)"
+    if log.done(table1):
         print(f"\nTable I: kept from an earlier run ({out / 'table1' / 'table1.md'})", flush=True)
     else:
         offline = [
@@ -200,9 +210,9 @@ def run(args: argparse.Namespace) -> int:
             "--device",
             args.device,
             "--models",
-            *[f"{m}={out / m}" for m in LOCAL_MODELS],
+            *[f"{m}={model_dir(out, m, seed, args.seed)}" for m in LOCAL_MODELS for seed in seeds],
         ]
-        log.run("table1", lambda: _run(args.parser, offline))
+        log.run(table1, lambda: _run(args.parser, offline))
     print(f"\n$ hybridnav eval run {label} --out {out / 'closed-loop'} --workers {args.workers}", flush=True)
     summary = log.run(
         "closed loop", lambda: run_sweep(experiment, out / "closed-loop", args.executor, args.workers, args.record)
@@ -236,7 +246,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         "that learn; paper: the paper's settings, for a GPU (default)",
     )
     p.add_argument("--quick", action="store_true", help="same as --plan quick")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the data, the split's samples and the first training run"
+    )
+    p.add_argument(
+        "--train-seeds",
+        type=count,
+        default=1,
+        metavar="N",
+        help="train every model N times, with seeds SEED..SEED+N-1 (Table I gives each seed's row and their mean "
+        "with an interval across seeds; the closed loop runs the first seed's checkpoints)",
+    )
     p.add_argument(
         "--terrain",
         choices=["rough", "flat"],
