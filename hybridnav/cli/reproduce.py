@@ -50,14 +50,14 @@ PLANS = {
         train_profile="small",
         experiment="reproduce-quick.toml",
     ),
-    # Under an hour on 2 CPU cores, with models that learn: 10 worlds × 4 recordings × 300 frames
-    # (2 worlds, 8 recordings held out by the split), the cpu training profile, and 30 episodes per
-    # agent and scenario in worlds no recording was driven in.
+    # Under an hour on 2 CPU cores, with models that learn: 12 worlds × 4 recordings × 300 frames
+    # (2 worlds for validation and 2 for test, 8 recordings each, held out by the split), the cpu training
+    # profile, and 30 episodes per agent and scenario in worlds no recording was driven in.
     # The driver picks goals 2–6 m away, so recordings turn often: a robot that only follows long
     # smooth paths gives futures its observation already predicts, and then the latent, and the
     # candidates drawn from its prior, have nothing to vary (docs/reproducing.md).
     "cpu": Plan(
-        worlds=10,
+        worlds=12,
         steps=300,
         trajectories_per_world=4,
         world_size_m=120,

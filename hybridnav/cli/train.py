@@ -47,7 +47,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--epochs", type=count, help="default: the profile's (paper: 30)")
     p.add_argument("--lr", type=positive, help="Adam learning rate (paper: 5e-4)")
     p.add_argument("--batch-size", type=count, help="default: the profile's (paper: 32)")
-    p.add_argument("--seed", type=int, default=0, help="seed for init, split, samples and order (default 0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="training seed: init, training samples and batch order (default 0); the split is the data's split.json",
+    )
     p.add_argument("--device", default="auto", help="auto (CUDA when available), cpu or cuda")
     p.add_argument(
         "--dataset",
@@ -62,7 +67,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "paper's sizes on an AMX CPU, no gain at the cpu profile's; refused on a CPU without bf16 "
         "instructions; lower precision; docs/speed.md)",
     )
-    p.add_argument("--channels-last", action="store_true", help="channels_last memory format (implied by --bf16)")
+    p.add_argument(
+        "--channels-last",
+        action="store_true",
+        help="channels_last memory format (implied by --bf16, and the cpu profile's default)",
+    )
     p.add_argument(
         "--neighbour-run",
         type=count,
@@ -99,7 +108,7 @@ def _settings(args: argparse.Namespace, profile: Profile) -> dict[str, Any]:
         "device": args.device,
         "resume": not args.restart,
         "bf16": args.bf16,
-        "channels_last": args.channels_last or args.bf16,
+        "channels_last": args.channels_last or args.bf16 or profile.channels_last,
         "lr_schedule": args.lr_schedule or profile.lr_schedule,
     }
 

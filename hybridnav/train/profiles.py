@@ -27,6 +27,7 @@ class Profile:
     lr_schedule: str = "constant"  # see hybridnav.train.trainer.lr_at
     neighbour_run: int = 1  # local models: runs of consecutive samples per shuffle unit
     image_size: tuple[int, int] = (128, 96)  # (width, height) local models read the frames at
+    channels_last: bool = False  # fp32 in channels_last memory format (docs/speed.md: 1.3-1.6x on this CPU)
 
     def model_kwargs(self, model: str) -> dict[str, Any]:
         return dict(self.models.get(model, {}))
@@ -98,9 +99,16 @@ PROFILES["small"] = Profile(
 #   with GroupNorm, depth supervised from the simulator's depth images. See models/goal_encoders.py for why.
 # - LBPM: 12 waypoints (3 s, about the 2.5 m reach of the arc-fan candidates; the paper gives no H) and
 #   the best-of-16 prior coverage loss, so exploration candidates differ in direction, not just length.
-# - epochs: the first measured run's curves (docs/reproducing.md) had ViKiNG flat after epoch 4 and GNM
-#   at chance for all 8, while LBPM still rose at its last (4th) epoch; the hour goes where it buys most.
+# - GNM and ViKiNG: the distance loss weighted 0.1 instead of the published 0.01, and the distance head
+#   normalised (it predicts (d − 10) / 5 steps). With the published weights their distance heads sat at the
+#   labels' variance for most of the hour, and when they left it decided their Table I rows (issue 20);
+#   docs/reproducing.md has the probes that chose this.
+# - channels_last in fp32: 1.3–1.6× faster steps on this CPU (benchmarks/bench_train_step.py --breakdown),
+#   which pays for the baselines' extra epochs.
+# - epochs: the hour goes where it buys most (docs/reproducing.md): LBPM still rose at its last epoch in
+#   every measured run, and the baselines climb for longer than their old 5–6 epochs allowed.
 _CPU_SIZES = {"width_mult": 0.5, "image_width": 64, "image_height": 48}
+_CPU_DISTANCE = {"distance_weight": 0.1, "distance_mean": 10.0, "distance_std": 5.0}
 PROFILES["cpu"] = Profile(
     "cpu",
     epochs=5,
@@ -111,9 +119,23 @@ PROFILES["cpu"] = Profile(
     lr_schedule="cosine",
     neighbour_run=8,
     image_size=(64, 48),
+    channels_last=True,
     models={
-        "gnm": {**_CPU_SIZES, "last_channel": 256, "obs_encoding_size": 128, "goal_encoding_size": 128},
-        "viking": {**_CPU_SIZES, "last_channel": 256, "encoding_size": 128, "latent_dim": 16, "hidden_size": 128},
+        "gnm": {
+            **_CPU_SIZES,
+            **_CPU_DISTANCE,
+            "last_channel": 256,
+            "obs_encoding_size": 128,
+            "goal_encoding_size": 128,
+        },
+        "viking": {
+            **_CPU_SIZES,
+            **_CPU_DISTANCE,
+            "last_channel": 256,
+            "encoding_size": 128,
+            "latent_dim": 16,
+            "hidden_size": 128,
+        },
         "lbpm": {
             **_CPU_SIZES,
             "depth_mult": 0.5,
@@ -130,9 +152,7 @@ PROFILES["cpu"] = Profile(
         },
         "gbpm": {"base_width": 16, "depth": 4},
     },
-    # GNM's and ViKiNG's published loss weights (0.005·MSE of the distance in steps) leave the distance
-    # head at the labels' variance for several hundred steps; they are cheap, so they get more epochs.
-    model_epochs={"gnm": 6, "viking": 5, "lbpm": 5, "gbpm": 15},
+    model_epochs={"gnm": 10, "viking": 7, "lbpm": 5, "gbpm": 15},
     data={"gbpm": {"tile": 128, "tiles_per_epoch": 128}},
 )
 
