@@ -104,7 +104,7 @@ PROFILES["small"] = Profile(
 #   labels' variance for most of the hour, and when they left it decided their Table I rows (issue 20);
 #   docs/reproducing.md has the probes that chose this.
 # - channels_last in fp32: 1.3–1.6× faster steps on this CPU (benchmarks/bench_train_step.py --breakdown),
-#   which pays for the baselines' extra epochs.
+#   which pays for the baselines' extra epochs (a 10-epoch GNM probe peaked at epoch 6 and then overfitted).
 # - epochs: the hour goes where it buys most (docs/reproducing.md): LBPM still rose at its last epoch in
 #   every measured run, and the baselines climb for longer than their old 5–6 epochs allowed.
 _CPU_SIZES = {"width_mult": 0.5, "image_width": 64, "image_height": 48}
@@ -152,7 +152,7 @@ PROFILES["cpu"] = Profile(
         },
         "gbpm": {"base_width": 16, "depth": 4},
     },
-    model_epochs={"gnm": 10, "viking": 7, "lbpm": 5, "gbpm": 15},
+    model_epochs={"gnm": 7, "viking": 7, "lbpm": 5, "gbpm": 15},
     data={"gbpm": {"tile": 128, "tiles_per_epoch": 128}},
 )
 
