@@ -102,11 +102,14 @@ class Experiment:
                 if getattr(agent, key) is not None
                 for param, prov in component_inputs(getattr(agent, key), f"{at}.{key}").items()
             }
-            if agent.checkpoint is not None:
-                found["local_model.checkpoint"] = checkpoint_input(
-                    agent.checkpoint, f"{at}.local_model.checkpoint", "local_model", agent.local_model.name
-                )
-            out[agent.name] = found
+            for k, variant in enumerate(agent.variants()):
+                mine = dict(found)
+                if variant.checkpoint is not None:
+                    key = "local_model.checkpoint" + (f"[{k}]" if agent.checkpoint_pool else "")
+                    mine["local_model.checkpoint"] = checkpoint_input(
+                        variant.checkpoint, f"{at}.{key}", "local_model", agent.local_model.name
+                    )
+                out[inputs_key(agent, variant)] = mine
         return out
 
     def tasks(
@@ -126,13 +129,14 @@ class Experiment:
                 }
             )
             for scenario in self.scenarios:
-                for seed in self.seeds:
+                for index, seed in enumerate(self.seeds):
+                    variant = agent.for_episode(index)
                     rec = None
                     if record_dir is not None:
                         rec = str(Path(record_dir) / f"{_safe(agent.name)}__{_safe(scenario.name)}__{seed}.rrd")
                     out.append(
                         EpisodeTask(
-                            agent,
+                            variant,
                             scenario,
                             self.world_for(scenario, seed),
                             seed,
@@ -140,7 +144,7 @@ class Experiment:
                             self.plugins,
                             rec,
                             wall_timeout_s=self.episode_timeout_s,
-                            inputs=(inputs or {}).get(agent.name, {}),
+                            inputs=(inputs or {}).get(inputs_key(agent, variant), {}),
                             code=code,
                         )
                     )
@@ -205,7 +209,7 @@ class ExperimentFile:
 
 def agent_schema() -> Schema:
     """An [[agents]] table's keys: AgentSpec's own (components as names or tables) and StackConfig's."""
-    own = schema_of(AgentSpec).without("stack", "checkpoint")
+    own = schema_of(AgentSpec).without("stack", "checkpoint", "checkpoint_pool")
     keys = {
         name: replace(key, type=str | dict[str, Any]) if name in COMPONENT_KEYS else key
         for name, key in own.keys.items()
@@ -242,8 +246,16 @@ def _agent(table: Any, where: str, base: Path) -> AgentSpec:
     local = table["local_model"]
     local = {"name": local} if isinstance(local, str) else dict(local)
     checkpoint = local.pop("checkpoint", None)
-    if checkpoint is not None and not isinstance(checkpoint, str):
-        raise HybridnavError(f"{where}.local_model: key 'checkpoint' must be str (a checkpoint directory)")
+    pool = checkpoint if isinstance(checkpoint, list) else []
+    if pool and (len(pool) < 2 or not all(isinstance(c, str) for c in pool) or len(set(pool)) < len(pool)):
+        raise HybridnavError(
+            f"{where}.local_model: key 'checkpoint' as a list pools several training seeds' checkpoints; give "
+            f"two or more distinct directories (got {pool!r}), or one string"
+        )
+    if checkpoint is not None and not pool and not isinstance(checkpoint, str):
+        raise HybridnavError(
+            f"{where}.local_model: key 'checkpoint' must be str (a checkpoint directory) or a list of them"
+        )
     if checkpoint is not None:
         extra = sorted(k for k in local if k != "name")
         if extra:
@@ -251,7 +263,8 @@ def _agent(table: Any, where: str, base: Path) -> AgentSpec:
                 f"{where}.local_model: a checkpoint rebuilds its own parameters; remove key "
                 f"'{extra[0]}' or drop 'checkpoint'"
             )
-        checkpoint = resolve_path(checkpoint, base)
+        pool = [resolve_path(c, base) for c in pool]
+        checkpoint = pool[0] if pool else resolve_path(checkpoint, base)
     specs = {
         key: parse_component(key, local if key == "local_model" else table[key], f"{where}.{key}", base)
         for key in COMPONENT_KEYS
@@ -274,9 +287,15 @@ def _agent(table: Any, where: str, base: Path) -> AgentSpec:
         glob = specs.get("global_model")
         if glob is not None and glob.params.get("bf16") is True:
             check_bf16(resolve_device(str(glob.params.get("device", "auto"))), "global_model: key 'bf16'")
-        return AgentSpec(checkpoint=checkpoint, stack=stack, **specs, **rest)
+        return AgentSpec(checkpoint=checkpoint, checkpoint_pool=tuple(pool), stack=stack, **specs, **rest)
     except HybridnavError as exc:
         raise HybridnavError(f"{where}: {exc}") from exc
+
+
+def inputs_key(agent: AgentSpec, variant: AgentSpec) -> str:
+    """check_inputs' key for one single-checkpoint variant of an agent: its name, and with a checkpoint pool
+    the variant's checkpoint too."""
+    return f"{agent.name} @ {variant.checkpoint}" if agent.checkpoint_pool else agent.name
 
 
 def _check_weights(name: str, checkpoint: str | None, random_init: bool, where: str) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Annotated, Any
 
 from hybridnav.config import ComponentSpec
@@ -36,12 +36,15 @@ class AgentSpec:
     """Unique label of the agent in the store and the reports."""
     local_model: ComponentSpec
     """Local planner: a registry name or a table of its parameters; `checkpoint = "DIR"` there loads trained
-    weights instead, and must hold this model."""
+    weights instead, and must hold this model. `checkpoint = ["DIR0", "DIR1", …]` pools several training
+    seeds' checkpoints: the experiment's j-th seed runs DIR(j mod N), so the agent's intervals cover
+    retraining too, and the report names each checkpoint with its number of episodes."""
     selector: ComponentSpec
     """Picks one of the local planner's candidates."""
     tracker: ComponentSpec
     """Follows the chosen path at control_hz."""
     checkpoint: str | None = None  # trained local-model directory; None = random init (flagged in reports)
+    checkpoint_pool: tuple[str, ...] = ()  # several training seeds' checkpoints; episode j runs pool[j % N]
     global_model: ComponentSpec | None = None
     """Overhead map → traversability probability; none: the stack plans without a map."""
     global_planner: ComponentSpec | None = None
@@ -58,6 +61,18 @@ class AgentSpec:
             check_components(self.global_model, self.global_planner)
         except HybridnavError as exc:
             raise HybridnavError(f"agent '{self.name}': {exc}") from exc
+
+    def for_episode(self, index: int) -> AgentSpec:
+        """The agent that runs the experiment's `index`-th seed: with a checkpoint pool, the one checkpoint
+        of it that episode uses (round robin, so every training seed drives a share of every cell and the
+        cell's interval covers training variance; paired comparisons stay paired, one result per seed)."""
+        if not self.checkpoint_pool:
+            return self
+        return replace(self, checkpoint=self.checkpoint_pool[index % len(self.checkpoint_pool)], checkpoint_pool=())
+
+    def variants(self) -> list[AgentSpec]:
+        """Every single-checkpoint agent this one runs as."""
+        return [self.for_episode(i) for i in range(max(1, len(self.checkpoint_pool)))]
 
     def to_dict(self) -> dict[str, Any]:
         """Everything that defines the agent, flat as in the experiment file (it seeds the agent's weights)."""

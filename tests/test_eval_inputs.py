@@ -175,3 +175,39 @@ def test_other_files_a_component_names_are_checked_and_hashed(tmp_path: Path) ->
     (tmp_path / "trunk.pt").write_bytes(b"weights")
     inputs = load_experiment(path).check_inputs()["a"]
     assert inputs["local_model.trunk_weights"]["sha256"] == hashlib.sha256(b"weights").hexdigest()
+
+
+def test_a_checkpoint_pool_spreads_the_episodes_over_training_seeds(tmp_path: Path, capsys) -> None:
+    """`checkpoint = [A, B]`: seed index j runs checkpoint j % 2, and the report names both with their counts."""
+    from hybridnav.eval.report import write_report
+
+    for s in range(2):
+        fan_checkpoint(tmp_path / f"fan{s}", seed=s)
+    path = write_config(
+        tmp_path, agent("pooled", checkpoint=["fan0", "fan1"]) + agent("single", checkpoint="fan0"), seeds=4
+    )
+    assert main(["eval", "validate", str(path)]) == 0
+    listed = capsys.readouterr().out
+    assert f"pooled @ {tmp_path / 'fan1'} local_model.checkpoint: {tmp_path / 'fan1'}" in listed
+    run_sweep(path, tmp_path / "o", workers=0)
+    store = ResultStore(tmp_path / "o" / "results.sqlite")
+    ran = {r.seed: r.agent_config["local_model"]["checkpoint"] for r in store.rows() if r.agent == "pooled"}
+    assert ran == {
+        0: str(tmp_path / "fan0"),
+        1: str(tmp_path / "fan1"),
+        2: str(tmp_path / "fan0"),
+        3: str(tmp_path / "fan1"),
+    }
+    text = write_report(tmp_path / "o", tmp_path / "rep").read_text()
+    assert text.count("| pooled | local_model.checkpoint (2 episodes) | fake-fan |") == 2
+    assert "| single | local_model.checkpoint | fake-fan |" in text
+    # a rerun finds every episode stored: each one's config names its own checkpoint
+    assert run_sweep(path, tmp_path / "o", workers=0)["ran"] == 0
+
+
+@pytest.mark.parametrize("pool", ['["fan0"]', '["fan0", "fan0"]', '["fan0", 3]'])
+def test_a_checkpoint_pool_needs_two_distinct_directories(tmp_path: Path, pool: str) -> None:
+    fan_checkpoint(tmp_path / "fan0")
+    path = write_config(tmp_path, agent("a"))
+    path.write_text(path.read_text().replace('{ name = "fake-fan" }', f'{{ name = "fake-fan", checkpoint = {pool} }}'))
+    assert "two or more distinct directories" in one_line_error(path)

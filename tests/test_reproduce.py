@@ -76,6 +76,13 @@ def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all
         f"gnm={out / 'gnm-seed6'}",
     ]
     assert "table1 (3 training seeds)" in json.loads((out / "reproduce.json").read_text())["stages"]
+    from hybridnav.config import load_toml
+
+    agents = load_toml(out / PLANS["quick"].experiment)["agents"]  # the file the closed loop ran
+    gnm = next(a for a in agents if a["local_model"]["name"] == "gnm")
+    assert gnm["local_model"]["checkpoint"] == [str(out / "gnm"), str(out / "gnm-seed5"), str(out / "gnm-seed6")]
+    fused = next(a for a in agents if isinstance(a.get("global_model"), dict))
+    assert fused["global_model"]["checkpoint"] == str(out / "gbpm")  # trained once
 
 
 @pytest.mark.slow

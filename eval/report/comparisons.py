@@ -3,6 +3,9 @@ checkpoint provenance and failed episodes."""
 
 from __future__ import annotations
 
+import json
+from typing import Any
+
 from hybridnav.eval.code_identity import short_hash
 from hybridnav.eval.paired import compare
 from hybridnav.eval.provenance import CheckpointProvenance, epoch_text
@@ -75,13 +78,26 @@ class Report(ReportTables):
         )
         for agent in self.agents:
             config = self.agent_configs[agent]
-            inputs = config.get(PROVENANCE, {})
             mine = [r for r in self.rows if r.agent == agent]
+            # Every distinct set of inputs the agent's episodes ran with: several when its checkpoint is a pool
+            # of training seeds, each named with its count of episodes.
+            runs: dict[str, list[Any]] = {}
+            for r in mine:
+                runs.setdefault(json.dumps(r.agent_config.get(PROVENANCE, {}), sort_keys=True), []).append(r)
+            pooled = len(runs) > 1
+            inputs = config.get(PROVENANCE, {})
             runtime = (
                 " / ".join(sorted({str(r.metrics["local_runtime"]) for r in mine if "local_runtime" in r.metrics}))
                 or "not recorded"
             )
-            for key, prov in sorted(inputs.items()):
+            first = json.loads(next(iter(runs))) if runs else inputs
+            entries = [(k, p) for k, p in sorted(first.items()) if not (pooled and k == "local_model.checkpoint")]
+            if pooled:
+                for text, rows in runs.items():
+                    ckpt = json.loads(text).get("local_model.checkpoint")
+                    if ckpt is not None:
+                        entries.append((f"local_model.checkpoint ({len(rows)} episodes)", ckpt))
+            for key, prov in entries:
                 if "weights_sha256" in prov:
                     p = CheckpointProvenance(**prov)
                     t.add(

@@ -86,9 +86,11 @@ def model_dir(out: Path, model: str, seed: int, first_seed: int) -> Path:
     return out / (model if seed == first_seed else f"{model}-seed{seed}")
 
 
-def experiment_with_checkpoints(name: str, out: Path, terrain: str) -> dict[str, Any]:
+def experiment_with_checkpoints(name: str, out: Path, terrain: str, seeds: list[int] | None = None) -> dict[str, Any]:
     """The plan's experiment with every learned model pointed at the checkpoint trained under `out`, on the
-    terrain the data was recorded on."""
+    terrain the data was recorded on. With several training seeds a local model gets their checkpoints as a
+    pool (episode j runs seed j mod N), so the closed loop's intervals cover retraining too."""
+    seeds = seeds or [0]
     doc = load_toml(files("hybridnav.eval") / "configs" / name)
     doc.setdefault("world", {})["terrain"] = terrain
     for agent in doc["agents"]:
@@ -96,8 +98,11 @@ def experiment_with_checkpoints(name: str, out: Path, terrain: str) -> dict[str,
             table = agent.get(key)
             if isinstance(table, str):
                 table = {"name": table}
-            if isinstance(table, dict) and table.get("name") in (*LOCAL_MODELS, "gbpm"):
-                agent[key] = {**table, "checkpoint": str(out / table["name"])}
+            if not isinstance(table, dict) or table.get("name") not in (*LOCAL_MODELS, "gbpm"):
+                continue
+            model = table["name"]
+            dirs = [str(model_dir(out, model, s, seeds[0])) for s in (seeds if model in LOCAL_MODELS else seeds[:1])]
+            agent[key] = {**table, "checkpoint": dirs[0] if len(dirs) == 1 else dirs}
     return doc
 
 
@@ -150,7 +155,8 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     log = StageLog(out, plan_name, plan, args.seed, args.terrain)
     label = out / plan.experiment
-    doc = experiment_with_checkpoints(plan.experiment, out, args.terrain)
+    seeds = [args.seed + k for k in range(args.train_seeds)]
+    doc = experiment_with_checkpoints(plan.experiment, out, args.terrain, seeds)
     experiment = parse_experiment(doc, label)
     # The file actually run, checkpoints filled in, so `hybridnav eval run` on it redoes the closed loop.
     atomic_write(label, lambda tmp: tmp.write_text(dump_toml(doc), encoding="utf-8"))
@@ -175,8 +181,7 @@ def run(args: argparse.Namespace) -> int:
         *[a for key, value in plan.explore_params for a in ("--explore-param", f"{key}={value}")],
     ]
     log.run("data", lambda: _run(args.parser, generate))
-    seeds = [args.seed + k for k in range(args.train_seeds)]
-    for seed in seeds:  # GBPM only once: Table I scores local models, and the closed loop runs the first seed
+    for seed in seeds:  # GBPM only once: Table I scores local models, and the global map is not the comparison
         for model in (*LOCAL_MODELS, "gbpm") if seed == args.seed else LOCAL_MODELS:
             train = [
                 "train",
@@ -254,8 +259,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=count,
         default=1,
         metavar="N",
-        help="train every model N times, with seeds SEED..SEED+N-1 (Table I gives each seed's row and their mean "
-        "with an interval across seeds; the closed loop runs the first seed's checkpoints)",
+        help="train every local model N times, with seeds SEED..SEED+N-1: Table I gives each seed's row and their "
+        "mean with an interval across seeds, and the closed loop pools the seeds (episode j runs seed j mod N)",
     )
     p.add_argument(
         "--terrain",
