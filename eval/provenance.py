@@ -24,7 +24,7 @@ SHORT_HASH = 12  # hex digits of sha256 shown in tables: enough to tell checkpoi
 @dataclass(frozen=True)
 class CheckpointProvenance:
     path: str  # as the experiment or --models named it
-    checkpoint_dir: str  # the epoch directory latest.json pointed at when it was read
+    checkpoint_dir: str  # the epoch directory chosen.json (else latest.json) pointed at when it was read
     kind: str
     name: str  # registry (or network) name saved with the weights
     epoch: int | None

@@ -68,7 +68,7 @@ class Report(ReportTables):
         t = Table(
             "Checkpoint provenance",
             ["agent", "input", "model", "checkpoint", "epoch", "sha256", "config", "decision runtime"],
-            "What each agent ran with, read when its sweep started: the checkpoint directory latest.json "
+            "What each agent ran with, read when its sweep started: the checkpoint directory chosen.json (else latest.json) "
             "named, its epoch, the first 12 hex digits of the sha256 of model.safetensors (of the file, for a "
             "file input) and the model's constructor config; and what ran the local planner's decision step "
             "(the stack's local_runtime as resolved in the episodes). Rows `ROLE code` give each component's code "
