@@ -30,6 +30,9 @@ class PairedComparison:
     difference: tuple[float, float, float]  # A − B success share, bootstrap 95% interval over pairs
     both: int  # pairs in which both succeeded (having moved): the path-length ratio's sample
     length_ratio: tuple[float, float, float]  # geometric mean of A/B path lengths over `both`, bootstrap 95%
+    # A − B success share per training seed, when either agent pools checkpoints: pairs grouped by the
+    # checkpoints the two ran (episode seed j ran pool entry j mod N), in the order the episodes first use them
+    by_checkpoint: tuple[float, ...] = ()
 
 
 def episode_key(row: EpisodeRow) -> tuple[str, str, int]:
@@ -54,6 +57,9 @@ def compare(a: str, b: str, rows: list[EpisodeRow], seed: int = 0) -> PairedComp
     ]
     a_only, b_only = int((sa & ~sb).sum()), int((sb & ~sa).sum())
     nan3 = (float("nan"),) * 3
+    groups: dict[tuple[str, str], list[float]] = {}
+    for (x, y), da in zip(pairs, sa.astype(np.float64) - sb.astype(np.float64)):
+        groups.setdefault((_checkpoint(x), _checkpoint(y)), []).append(float(da))
     return PairedComparison(
         a,
         b,
@@ -66,4 +72,21 @@ def compare(a: str, b: str, rows: list[EpisodeRow], seed: int = 0) -> PairedComp
         bootstrap_ci(sa.astype(np.float64) - sb.astype(np.float64), seed=seed),
         len(ratios),
         geometric_mean_ci(np.array(ratios), seed=seed) if ratios else nan3,
+        tuple(float(np.mean(g)) for g in groups.values()) if len(groups) > 1 else (),
     )
+
+
+def _checkpoint(row: EpisodeRow) -> str:
+    return str((row.agent_config.get("local_model") or {}).get("checkpoint", ""))
+
+
+def in_every_seed(differences: tuple[float, ...]) -> str:
+    """Whether A − B keeps its sign in every training seed's share of the episodes."""
+    if not differences:
+        return "–"
+    cells = " / ".join(f"{100 * d:+.0f}" for d in differences)
+    if all(d > 0 for d in differences):
+        return f"A in every seed ({cells} pp)"
+    if all(d < 0 for d in differences):
+        return f"B in every seed ({cells} pp)"
+    return f"not in every seed ({cells} pp)"

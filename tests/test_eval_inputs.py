@@ -201,6 +201,7 @@ def test_a_checkpoint_pool_spreads_the_episodes_over_training_seeds(tmp_path: Pa
     text = write_report(tmp_path / "o", tmp_path / "rep").read_text()
     assert text.count("| pooled | local_model.checkpoint (2 episodes) | fake-fan |") == 2
     assert "| single | local_model.checkpoint | fake-fan |" in text
+    assert "in every seed (" in text  # the paired table splits pooled vs single by training seed
     # a rerun finds every episode stored: each one's config names its own checkpoint
     assert run_sweep(path, tmp_path / "o", workers=0)["ran"] == 0
 

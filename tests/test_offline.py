@@ -281,7 +281,9 @@ def test_neighbour_runs_cover_every_sample_once_and_share_frames(data_dir):
         return sum(b["frames"].shape[0] for b in batches) / len(batches)
 
     iid, runs = epoch(1), epoch(4)
-    assert LocalTrainingData.from_trajectories(split.train, split.val, neighbour_run=4).sampling() == {"neighbour_run": 4}
+    assert LocalTrainingData.from_trajectories(split.train, split.val, neighbour_run=4).sampling() == {
+        "neighbour_run": 4
+    }
     assert LocalTrainingData.from_trajectories(split.train, split.val).sampling() == {}
     # the same samples, each once; only the order differs
     labels = lambda bs: sorted(float(x) for b in bs for x in b["distance"])  # noqa: E731

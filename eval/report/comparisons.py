@@ -7,7 +7,7 @@ import json
 from typing import Any
 
 from hybridnav.eval.code_identity import short_hash
-from hybridnav.eval.paired import compare
+from hybridnav.eval.paired import compare, in_every_seed
 from hybridnav.eval.provenance import CheckpointProvenance, epoch_text
 from hybridnav.eval.report.grouping import (
     component_name,
@@ -68,13 +68,13 @@ class Report(ReportTables):
         t = Table(
             "Checkpoint provenance",
             ["agent", "input", "model", "checkpoint", "epoch", "sha256", "config", "decision runtime"],
-            "What each agent ran with, read when its sweep started: the checkpoint directory chosen.json (else latest.json) "
-            "named, its epoch, the first 12 hex digits of the sha256 of model.safetensors (of the file, for a "
-            "file input) and the model's constructor config; and what ran the local planner's decision step "
-            "(the stack's local_runtime as resolved in the episodes). Rows `ROLE code` give each component's code "
-            "identity as its episodes stored it: its modules, a 12-digit hash of their sources' sha256 and the "
-            "version of the distribution that ships it (none for a plugin loaded from a .py file); stores "
-            "written before code identity was recorded have no such rows.",
+            "What each agent ran with, read when its sweep started: the checkpoint directory chosen.json (else "
+            "latest.json) named, its epoch, the first 12 hex digits of the sha256 of model.safetensors (of the "
+            "file, for a file input) and the model's constructor config; and what ran the local planner's "
+            "decision step (the stack's local_runtime as resolved in the episodes). Rows `ROLE code` give each "
+            "component's code identity as its episodes stored it: its modules, a 12-digit hash of their sources' "
+            "sha256 and the version of the distribution that ships it (none for a plugin loaded from a .py file);"
+            " stores written before code identity was recorded have no such rows.",
         )
         for agent in self.agents:
             config = self.agent_configs[agent]
@@ -146,12 +146,15 @@ class Report(ReportTables):
                 "McNemar p",
                 "both succeeded",
                 "path length A/B",
+                "by training seed",
             ],
             "Episodes paired by scenario, world and seed (the same start and goals), both run to the end. "
             "A − B: difference of success shares in percentage points [bootstrap 95% CI over pairs]; McNemar "
             "p: two-sided exact binomial test on the discordant pairs, not corrected for the number of pairs "
             "compared; path length A/B: geometric mean of per-episode ratios over the episodes both "
-            "succeeded in [bootstrap 95% CI]; below 1, A's paths were shorter.",
+            "succeeded in [bootstrap 95% CI]; below 1, A's paths were shorter. By training seed: when an agent "
+            "pools checkpoints of several training seeds, A − B within each seed's share of the episodes, and "
+            "whether the ordering holds in every seed.",
         )
         for i, a in enumerate(self.agents):
             for b in self.agents[i + 1 :]:
@@ -169,6 +172,7 @@ class Report(ReportTables):
                     f"{c.p_value:.3g}",
                     c.both,
                     fmt_interval(c.length_ratio),
+                    in_every_seed(c.by_checkpoint),
                 )
         return t if t.rows else None
 
