@@ -10,6 +10,7 @@
   warning line per file; a bad file in a directory is skipped with one warning line; a bad
   single file, or nothing usable at all, is a one-line HybridnavError.
 - samples.py / batch.py: the fixed, seeded ViNT-style sample index and the shared-frame batch.
-- split.py: the saved train/test split by trajectory. formats.py: which reader a path needs.
+- split.py: the saved train/validation/test split by trajectory. formats.py: which reader a path needs.
+- bags/: `hybridnav data import-bag`, ROS 1 and ROS 2 bags (rosbags) resampled and cut into RECON files.
 - gbpm_tiles.py: overhead tiles with coverage masks for the global model.
 """
