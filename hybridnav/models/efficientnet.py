@@ -7,7 +7,9 @@ a real file. The classifier head (conv_head, 1280 channels) is left out: the lif
 embedding read the stride-8/16/32 stage outputs, as LSS does.
 
 `width_mult` / `depth_mult` scale channels and repeats with the paper's rounding, so a CPU
-profile can run a fraction of B0.
+profile can run a fraction of B0. `in_channels` takes frames stacked on channels (ViNT's goal encoder
+reads the current view and the goal as 6 channels); `EfficientNetEncoder` adds B0's 1×1 head and the
+average pool, the one-vector-per-image form ViNT and NoMaD use.
 """
 
 from __future__ import annotations
@@ -97,10 +99,14 @@ class MBConv(nn.Module):
 class EfficientNetTrunk(nn.Module):
     """Image (B, 3, H, W) in [0, 1] → [stride-8, stride-16, stride-32 features]."""
 
-    def __init__(self, width_mult: float = 1.0, depth_mult: float = 1.0, drop_path_rate: float = 0.0) -> None:
+    def __init__(
+        self, width_mult: float = 1.0, depth_mult: float = 1.0, drop_path_rate: float = 0.0, in_channels: int = 3
+    ) -> None:
         super().__init__()
+        if in_channels < 3 or in_channels % 3:
+            raise HybridnavError(f"EfficientNetTrunk: in_channels must be RGB frames stacked (3·n), got {in_channels}")
         stem = round_channels(32, width_mult)
-        self.conv_stem = nn.Conv2d(3, stem, 3, 2, 1, bias=False)
+        self.conv_stem = nn.Conv2d(in_channels, stem, 3, 2, 1, bias=False)
         self.bn1 = nn.BatchNorm2d(stem)
         self.act = nn.SiLU(inplace=True)
         total = sum(round_repeats(r, depth_mult) for *_, r in B0_STAGES)
@@ -115,8 +121,10 @@ class EfficientNetTrunk(nn.Module):
         self.blocks = nn.Sequential(*blocks)
         self.out_channels = [round_channels(B0_STAGES[s][3], width_mult) for s in FEATURE_STAGES]
         # ImageNet statistics: inputs arrive in [0, 1], and pretrained weights expect this normalisation.
-        self.register_buffer("mean", torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1), persistent=False)
+        frames = in_channels // 3
+        mean, std = torch.tensor([0.485, 0.456, 0.406]), torch.tensor([0.229, 0.224, 0.225])
+        self.register_buffer("mean", mean.repeat(frames).view(1, in_channels, 1, 1), persistent=False)
+        self.register_buffer("std", std.repeat(frames).view(1, in_channels, 1, 1), persistent=False)
         self._init_weights()
 
     def _init_weights(self) -> None:
@@ -165,3 +173,46 @@ class EfficientNetTrunk(nn.Module):
                 f"unexpected, {len(wrong)} wrong shape keys); check width_mult/depth_mult and the key names"
             )
         self.load_state_dict(state)
+
+
+def batchnorm_to_groupnorm(module: nn.Module, channels_per_group: int = 16) -> nn.Module:
+    """Every BatchNorm2d in `module` replaced by a GroupNorm of about `channels_per_group` channels a group
+    (NoMaD's encoders do this: diffusion training at small batches, and no train/eval statistics gap)."""
+    for name, child in module.named_children():
+        if isinstance(child, nn.BatchNorm2d):
+            groups = max(1, child.num_features // channels_per_group)
+            while child.num_features % groups:  # narrow widths: the nearest smaller count that divides
+                groups -= 1
+            setattr(module, name, nn.GroupNorm(groups, child.num_features))
+        else:
+            batchnorm_to_groupnorm(child, channels_per_group)
+    return module
+
+
+class EfficientNetEncoder(nn.Module):
+    """`num_images` frames stacked on channels (B, 3·n, H, W) → one vector (B, out_dim): the B0 trunk, B0's
+    1×1 conv head (1280 channels at width 1) and an average pool, as efficientnet-pytorch's
+    extract_features + _avg_pooling give ViNT and NoMaD. norm "group" swaps BatchNorm for GroupNorm."""
+
+    def __init__(
+        self,
+        num_images: int = 1,
+        width_mult: float = 1.0,
+        depth_mult: float = 1.0,
+        head_channels: int = 1280,
+        norm: str = "batch",
+    ) -> None:
+        super().__init__()
+        if norm not in ("batch", "group"):
+            raise HybridnavError(f"EfficientNetEncoder: norm must be 'batch' or 'group', got {norm!r}")
+        self.trunk = EfficientNetTrunk(width_mult, depth_mult, in_channels=3 * num_images)
+        self.out_dim = round_channels(head_channels, width_mult)
+        self.conv_head = nn.Conv2d(self.trunk.out_channels[-1], self.out_dim, 1, bias=False)
+        nn.init.kaiming_normal_(self.conv_head.weight, mode="fan_out", nonlinearity="relu")
+        self.bn_head = nn.BatchNorm2d(self.out_dim)
+        self.act = nn.SiLU(inplace=True)
+        if norm == "group":
+            batchnorm_to_groupnorm(self)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.act(self.bn_head(self.conv_head(self.trunk(x)[-1]))).mean((2, 3))

@@ -1,0 +1,295 @@
+"""ViNT and NoMaD: published layout, the LearnedLocalModel contract, the scheduler, round trip, ONNX Runtime,
+and that each learns on a tiny pose-rendered set (measured on held-out drives)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hybridnav.baselines.nomad import NoMaD
+from hybridnav.baselines.vint import ViNT
+from hybridnav.checkpoint import load_model, save_checkpoint
+from hybridnav.data.recon import record_to_trajectories
+from hybridnav.data.samples import SampleIndex
+from hybridnav.data.synthetic import drive, synthetic_record
+from hybridnav.errors import HybridnavError
+from hybridnav.models.diffusion import DDPMSchedule
+from hybridnav.registry import create
+from hybridnav.types import DecisionInput
+
+W, H = 32, 24  # far below the paper's 128×96: the models take the size as a parameter
+TINY = dict(
+    width_mult=0.25,
+    depth_mult=0.25,
+    head_channels=64,
+    encoding_size=32,
+    num_layers=1,
+    num_heads=2,
+    image_width=W,
+    image_height=H,
+)
+TINY_VINT = dict(TINY, context_size=3, horizon=5)
+TINY_NOMAD = dict(TINY, context_size=3, horizon=8, down_dims=(16, 32), step_embedding=16)
+
+
+def drives(seeds: range, n: int = 40) -> list:
+    out = []
+    for i in seeds:
+        pos, yaw = drive(n, 1.0, 0.3 * np.sin(i + 1.0), start=(4.0 * i, 2.0 * (i % 3), 0.5 * i))
+        rec = synthetic_record(pos, yaw, width=W, height=H, with_depth=False, seed=i)
+        out += record_to_trajectories(Path(f"d{i}.hdf5"), f"d{i}", rec, W, H, 2)
+    return out
+
+
+def index(seeds: range, horizon: int, seed: int = 0) -> SampleIndex:
+    return SampleIndex(drives(seeds), context_size=3, horizon=horizon, max_distance=12, negative_prob=0.0, seed=seed)
+
+
+@pytest.fixture(scope="module")
+def batch() -> dict[str, torch.Tensor]:
+    samples = index(range(2), horizon=8)
+    out = samples.batch(np.linspace(0, len(samples) - 1, 8).round().astype(int))
+    out["action_mask"] = torch.ones(8)
+    return out
+
+
+def first_decision(batch: dict[str, torch.Tensor], goal: bool = True) -> DecisionInput:
+    frames = batch["frames"]
+    return DecisionInput(
+        current=frames[batch["current_idx"][0]],
+        context=frames[batch["context_idx"][0]],
+        goal=frames[batch["goal_idx"][0]] if goal else None,
+    )
+
+
+def test_published_layouts() -> None:
+    vint = ViNT()
+    assert vint.context_size == 5 and vint.horizon == 5 and vint.compress_obs.out_features == 512
+    assert vint.obs_encoder.trunk.conv_stem.in_channels == 3 and vint.goal_encoder.trunk.conv_stem.in_channels == 6
+    assert vint.obs_encoder.out_dim == 1280 and len(vint.transformer.blocks) == 4
+    block = vint.transformer.blocks[0]
+    assert block.heads == 4 and block.ff[0].out_features == 4 * 512
+    assert [m.out_features for m in vint.mlp if isinstance(m, torch.nn.Linear)] == [512, 256, 128, 64, 32]
+    assert vint.mlp[0].in_features == 7 * 512 and vint.action_head.out_features == 20
+    nomad = NoMaD()
+    assert nomad.context_size == 3 and nomad.horizon == 8 and nomad.compress_obs.out_features == 256
+    assert nomad.schedule.steps == 10 and nomad.goal_mask_prob == 0.5 and nomad.alpha == 1e-4
+    assert [level[0].block1[0].out_channels for level in nomad.noise_net.down] == [64, 128, 256]
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in nomad.modules())  # GroupNorm, as published
+
+
+@pytest.mark.parametrize("cls,kwargs", [(ViNT, TINY_VINT), (NoMaD, TINY_NOMAD)])
+def test_shapes_and_loss_parts(batch, cls, kwargs) -> None:
+    model = cls(**kwargs)
+    b = {**batch, "waypoints": batch["waypoints"][:, : kwargs["horizon"]]}
+    loss, parts = model.loss(b)
+    assert loss.ndim == 0 and torch.isfinite(loss)
+    assert set(parts) == ({"distance_mse", "action_mse"} if cls is ViNT else {"distance_mse", "diffusion_mse"})
+    assert model.eval().predict_distance(b).shape == (8,)
+
+
+def test_vint_proposes_one_candidate_and_needs_a_goal(batch) -> None:
+    model = ViNT(**TINY_VINT).eval()
+    cand = model.propose(first_decision(batch), 8)
+    assert cand.waypoints.shape == (1, 5, 4) and np.isnan(cand.gnss_offset).all() and np.isfinite(cand.distance).all()
+    np.testing.assert_allclose(np.linalg.norm(cand.waypoints[0, :, 2:], axis=-1), 1.0, atol=1e-5)
+    first = {k: (v if k == "frames" else v[:1]) for k, v in batch.items()}
+    with torch.no_grad():
+        assert np.allclose(cand.distance, model.predict_distance(first).numpy(), atol=1e-5)
+    with pytest.raises(HybridnavError, match="exploration"):
+        model.propose(first_decision(batch, goal=False), 8)
+
+
+def test_nomad_explores_with_k_distinct_samples_batched_per_step(batch) -> None:
+    model = NoMaD(**TINY_NOMAD).eval()
+    calls: list[int] = []
+    model.noise_net.register_forward_hook(lambda _m, args, _out: calls.append(args[0].shape[0]))
+    torch.manual_seed(0)
+    explore = model.propose(first_decision(batch, goal=False), 6)
+    assert calls == [6] * 10  # 10 denoising steps, each one U-Net call over all K samples
+    assert explore.waypoints.shape == (6, 8, 4) and explore.gnss_offset.shape == (6, 2)
+    assert np.isfinite(explore.waypoints).all() and np.isnan(explore.gnss_offset).all()
+    assert np.array_equal(explore.distance, np.zeros(6))  # no goal, no distance: the selector ranks on the map
+    assert len({tuple(np.round(w.ravel(), 6)) for w in explore.waypoints}) == 6 and explore.spread() > 0
+    np.testing.assert_allclose(np.linalg.norm(explore.waypoints[..., 2:], axis=-1), 1.0, atol=1e-5)
+    torch.manual_seed(0)
+    assert np.array_equal(model.propose(first_decision(batch, goal=False), 6).waypoints, explore.waypoints)
+    nav = model.propose(first_decision(batch), 3)
+    first = {k: (v if k == "frames" else v[:1]) for k, v in batch.items()}
+    with torch.no_grad():
+        expected = model.predict_distance(first).numpy()
+    assert nav.waypoints.shape == (3, 8, 4) and np.allclose(nav.distance, expected[0], atol=1e-5)
+    with pytest.raises(HybridnavError, match="num_candidates"):
+        model.propose(first_decision(batch), 0)
+
+
+def test_nomad_goal_mask_hides_the_goal() -> None:
+    model = NoMaD(**TINY_NOMAD).eval()
+    tokens = torch.randn(2, 5, 32)
+    other = tokens.clone()
+    other[:, -1] = torch.randn(2, 32)  # another goal
+    masked = torch.ones(2)
+    with torch.no_grad():
+        assert torch.allclose(model.fuse(tokens, masked), model.fuse(other, masked), atol=1e-6)
+        assert not torch.allclose(model.fuse(tokens, 1 - masked), model.fuse(other, 1 - masked))
+
+
+def test_nomad_action_normalisation_round_trips() -> None:
+    model = NoMaD(**TINY_NOMAD)
+    pos, yaw = drive(9, 1.0, 0.4)
+    waypoints = torch.tensor(np.c_[pos[1:], np.cos(yaw[1:]), np.sin(yaw[1:])], dtype=torch.float32)[None]
+    back = model.waypoints_from(model.normalise_actions(waypoints))
+    assert torch.allclose(back[..., :2], waypoints[..., :2], atol=1e-5)
+    assert float(model.normalise_actions(waypoints).abs().max()) <= 1.0
+
+
+def test_nomad_rejects_a_horizon_the_unet_cannot_halve() -> None:
+    with pytest.raises(HybridnavError, match="horizon 5 must divide by 2"):
+        NoMaD(**{**TINY_NOMAD, "horizon": 5})
+
+
+def test_schedule_matches_diffusers_ddpm() -> None:
+    diffusers = pytest.importorskip("diffusers")
+    ref = diffusers.DDPMScheduler(
+        num_train_timesteps=10, beta_schedule="squaredcos_cap_v2", clip_sample=True, prediction_type="epsilon"
+    )
+    ours = DDPMSchedule(10)
+    assert torch.allclose(ref.alphas_cumprod, ours.alphas_cumprod, atol=1e-7)
+    gen = torch.Generator().manual_seed(0)
+    x0, eps = torch.randn(4, 8, 2, generator=gen), torch.randn(4, 8, 2, generator=gen)
+    t = torch.arange(4) * 3
+    assert torch.allclose(ref.add_noise(x0, eps, t), ours.add_noise(x0, eps, t), atol=1e-6)
+    ref.set_timesteps(10)
+    assert ref.timesteps.tolist() == list(reversed(range(10)))
+    x_ref = x_ours = torch.randn(4, 8, 2, generator=gen)
+    for step in ref.timesteps.tolist():
+        eps = torch.randn(4, 8, 2, generator=gen)
+        noise = torch.randn(4, 8, 2, generator=torch.Generator().manual_seed(step))
+        x_ref = ref.step(eps, step, x_ref, generator=torch.Generator().manual_seed(step)).prev_sample
+        x_ours = ours.step(eps, step, x_ours, noise=noise)
+    assert torch.allclose(x_ref, x_ours, atol=1e-5)
+
+
+@pytest.mark.parametrize("name,kwargs", [("vint", TINY_VINT), ("nomad", TINY_NOMAD)])
+def test_wrong_image_size_is_a_clear_error(batch, name, kwargs) -> None:
+    model = create("local_model", name, **kwargs).eval()
+    bad = dict(batch, frames=torch.rand(batch["frames"].shape[0], 3, 48, 64))
+    with pytest.raises(HybridnavError, match=rf"expected \(N, 3, {H}, {W}\)"):
+        model.predict_distance(bad)
+
+
+@pytest.mark.parametrize("name,kwargs", [("vint", TINY_VINT), ("nomad", TINY_NOMAD)])
+def test_checkpoint_round_trip_same_outputs(tmp_path, batch, name, kwargs) -> None:
+    model = create("local_model", name, **kwargs)
+    b = {**batch, "waypoints": batch["waypoints"][:, : kwargs["horizon"]]}
+    model.loss(b)[0].backward()
+    model.eval()
+    save_checkpoint(tmp_path, model, name)
+    loaded = load_model(tmp_path)
+    assert type(loaded) is type(model) and loaded.config() == model.config()
+    assert torch.equal(model.predict_distance(b), loaded.predict_distance(b))
+
+
+@pytest.mark.parametrize("name,kwargs", [("vint", TINY_VINT), ("nomad", TINY_NOMAD)])
+def test_onnxruntime_gives_the_torch_candidates(batch, name, kwargs) -> None:
+    pytest.importorskip("onnxruntime")
+    torch.manual_seed(0)
+    model = create("local_model", name, **kwargs).eval()
+
+    def step(runtime: str, goal: bool) -> object:
+        model.set_runtime(runtime)
+        torch.manual_seed(1)  # NoMaD samples its noise from the global generator
+        return model.propose(first_decision(batch, goal), 4)
+
+    for goal in (True, False) if name == "nomad" else (True,):
+        eager, exported = step("torch", goal), step("onnxruntime", goal)
+        np.testing.assert_allclose(eager.waypoints, exported.waypoints, atol=1e-4, rtol=0)
+        np.testing.assert_allclose(eager.distance, exported.distance, atol=1e-3, rtol=0)
+
+
+# Learning: a few hundred steps of a tiny model on six drives, measured on three held-out ones.
+STEPS = 100  # about 20 s a model on one niced core
+
+
+class HeldOut:
+    """Table I's far/close on held-out drives: every anchor gets a close goal (≤ 4 steps) and a far one
+    (8–12 steps), from two seeded SampleIndexes; a pair is right when the far goal is predicted farther."""
+
+    def __init__(self, horizon: int) -> None:
+        held = drives(range(10, 13))
+        common = dict(context_size=3, horizon=horizon, negative_prob=0.0)
+        self.close = SampleIndex(held, max_distance=4, seed=1, **common)
+        self.far = SampleIndex(held, min_distance=8, max_distance=12, seed=2, **common)
+        keys = lambda s: s.traj_index * 10_000 + s.time  # noqa: E731
+        close_at = {k: i for i, k in enumerate(keys(self.close))}
+        self.pairs = np.array([(close_at[k], j) for j, k in enumerate(keys(self.far)) if k in close_at])
+        self.batches = [s.batch(np.arange(len(s))) for s in (self.close, self.far)]
+
+    def scores(self, model: torch.nn.Module) -> dict:
+        with torch.no_grad():
+            close, far = (model.predict_distance(b).numpy() for b in self.batches)
+        labels = np.concatenate([self.close.distance, self.far.distance])
+        return {
+            "mse": float(np.mean((np.concatenate([close, far]) - labels) ** 2)),
+            "far_close": float(np.mean(far[self.pairs[:, 1]] > close[self.pairs[:, 0]])),
+        }
+
+
+def train_tiny(model: torch.nn.Module, horizon: int, measure) -> tuple[dict, dict]:
+    """STEPS AdamW steps on batches of 48 training samples; `measure(model)` before and after, in eval mode."""
+    train = index(range(6), horizon)
+    full = train.batch(np.arange(len(train)))
+    model.eval()
+    before = measure(model)
+    torch.manual_seed(0)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    rng = np.random.default_rng(0)
+    model.train()
+    for _ in range(STEPS):
+        ids = torch.from_numpy(rng.choice(len(train), size=min(48, len(train)), replace=False))
+        loss, _ = model.loss({**full, **{k: v[ids] for k, v in full.items() if k != "frames"}})
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    return before, measure(model)
+
+
+def test_tiny_vint_learns_distance_on_held_out_drives() -> None:
+    held_out = HeldOut(horizon=5)
+    torch.manual_seed(0)
+    model = ViNT(**{**TINY_VINT, "dropout": 0.0, "distance_mean": 6.0, "distance_std": 3.0, "distance_weight": 0.1})
+    before, after = train_tiny(model, 5, held_out.scores)
+    # measured (100 steps): MSE 17.7 → 6.1 steps², far/close 0% → 100% (chance 50%)
+    assert after["mse"] < 0.8 * before["mse"] and after["far_close"] >= 0.75, (before, after)
+
+
+def test_tiny_nomad_learns_denoising_and_distance_on_held_out_drives() -> None:
+    held_out = HeldOut(horizon=8)
+
+    def measure(model: NoMaD) -> dict:
+        scores = held_out.scores(model)
+        state = torch.random.get_rng_state()
+        torch.manual_seed(123)  # the same noise, steps and goal masks before and after training
+        with torch.no_grad():
+            scores["diffusion_mse"] = float(
+                np.mean([model.loss(b)[1]["diffusion_mse"] for b in held_out.batches for _ in range(2)])
+            )
+        torch.random.set_rng_state(state)
+        return scores
+
+    torch.manual_seed(0)
+    # α·w = 0.05, GNM's effective distance weight in the cpu plan: with the published α = 1e-4 alone the
+    # distance head gets almost no gradient in a few hundred steps.
+    model = NoMaD(**{**TINY_NOMAD, "dropout": 0.0, "distance_mean": 6.0, "distance_std": 3.0, "distance_weight": 500.0})
+    before, after = train_tiny(model, 8, measure)
+    # measured (100 steps): denoising MSE 1.2 → about 0.1; distance MSE 18.4 → 10.7 steps², far/close 47% → 100%.
+    # The distance figure moved between runs (150 steps once gave MSE 17.3 with far/close 82%), hence loose bounds.
+    assert after["diffusion_mse"] < 0.6 * before["diffusion_mse"], (before, after)
+    assert after["mse"] < before["mse"] and after["far_close"] >= 0.75, (before, after)
+    torch.manual_seed(0)
+    explore = model.propose(first_decision(held_out.batches[0], goal=False), 8)
+    assert len({tuple(np.round(w.ravel(), 5)) for w in explore.waypoints}) == 8  # denoised samples differ
