@@ -16,8 +16,8 @@ Metrics, on the test split of the data dir (the split the models were trained ag
   samples along one trajectory are strongly correlated; with one test recording the interval
   collapses to the estimate.
 
-Output: table1.md and table1.csv in the paper's layout (rows ViKiNG, GNM, LBPM, then any other
-model; columns far/close, ≤3, ≤2, ≤1), each figure with its interval and the paper's own figure
+Output: table1.md and table1.csv in the paper's layout (rows ViKiNG, GNM, LBPM, then ViNT, NoMaD and
+any other model; columns far/close, ≤3, ≤2, ≤1), each figure with its interval and the paper's own figure
 beside it, each model's checkpoint provenance (hybridnav.eval.provenance: directory, epoch, weights
 hash, config), plus table1.json with the raw counts. A label that names a registered local model
 (`GNM=…`, `viking=…`) must point at a checkpoint of that model: its row stands beside that model's
@@ -79,7 +79,8 @@ PAPER = {
     "gnm": {"far_close": 95.00, "le3": 71.43, "le2": 58.22, "le1": 38.87},
     "lbpm": {"far_close": 97.77, "le3": 81.62, "le2": 68.85, "le1": 45.77},
 }
-TABLE1_RANK = ("viking", "gnm", "lbpm")
+# Table I's rows, then the later visual models Dual-BEV Nav does not report (no paper figures beside them).
+TABLE1_RANK = ("viking", "gnm", "lbpm", "vint", "nomad")
 # far/close pairs in the per-epoch validation score: the kept epoch is chosen on it, so its sampling error
 # (about 1 point at 80%) has to stay below the gaps between epochs. Table I uses every test pair.
 VAL_PAIRS = 2048

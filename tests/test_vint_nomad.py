@@ -293,3 +293,28 @@ def test_tiny_nomad_learns_denoising_and_distance_on_held_out_drives() -> None:
     torch.manual_seed(0)
     explore = model.propose(first_decision(held_out.batches[0], goal=False), 8)
     assert len({tuple(np.round(w.ravel(), 5)) for w in explore.waypoints}) == 8  # denoised samples differ
+
+
+def test_train_cli_and_table1_carry_vint_and_nomad(tmp_path) -> None:
+    """`hybridnav train vint|nomad --quick` writes a checkpoint Table I scores, in rows after LBPM's, with no
+    paper figures beside them (Dual-BEV Nav does not report these models)."""
+    from hybridnav.cli.main import main
+    from hybridnav.data.recon import write_recon
+
+    data = tmp_path / "recon"
+    for i in range(5):
+        pos, yaw = drive(40, 1.0, 0.1 * (i - 2), start=(5.0 * i, 0.0, 0.3 * i))
+        write_recon(
+            data / f"jackal_2019-08-02-16-23-{i:02d}_0_r00.hdf5",
+            synthetic_record(pos, yaw, width=64, height=48, with_depth=False, seed=i),
+        )
+    size = ["--model-param", f"image_width={W}", "--model-param", f"image_height={H}"]
+    for name in ("nomad", "vint"):
+        out = tmp_path / name
+        assert main(["train", name, "--quick", "--epochs", "1", "--data", str(data), "--out", str(out), *size]) == 0
+    models = [f"nomad={tmp_path / 'nomad'}", f"vint={tmp_path / 'vint'}"]
+    assert main(["eval", "offline", "--data", str(data), "--models", *models, "--out", str(tmp_path / "t1")]) == 0
+    rows = [line for line in (tmp_path / "t1" / "table1.md").read_text().splitlines() if line.startswith("| ")]
+    labels = [row.split("|")[1].strip() for row in rows[1:] if not row.startswith("| ---")]
+    assert labels[:2] == ["vint", "nomad"], labels
+    assert all(row.rstrip(" |").endswith("—") for row in rows if row.split("|")[1].strip() in ("vint", "nomad"))

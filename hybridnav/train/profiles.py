@@ -69,6 +69,23 @@ PROFILES: dict[str, Profile] = {
                 "latent_dim": 8,
             },
             "gbpm": {"base_width": 8, "depth": 3},
+            # head_channels is at width 1, like B0's 1280: width_mult 0.25 makes it 32
+            "vint": {
+                "width_mult": 0.25,
+                "depth_mult": 0.25,
+                "head_channels": 128,
+                "encoding_size": 64,
+                "num_layers": 2,
+            },
+            "nomad": {
+                "width_mult": 0.25,
+                "depth_mult": 0.25,
+                "head_channels": 128,
+                "encoding_size": 64,
+                "num_layers": 2,
+                "down_dims": [32, 64, 128],
+                "step_embedding": 64,
+            },
         },
         data={"gbpm": {"tile": 64, "tiles_per_epoch": 32}},
     ),
@@ -109,6 +126,22 @@ PROFILES["small"] = Profile(
 #   every measured run, and the baselines climb for longer than their old 5–6 epochs allowed.
 _CPU_SIZES = {"width_mult": 0.5, "image_width": 64, "image_height": 48}
 _CPU_DISTANCE = {"distance_weight": 0.1, "distance_mean": 10.0, "distance_std": 5.0}
+# ViNT and NoMaD (issue 21): not yet in the cpu plan, and these sizes are not calibrated by a run. The encoders
+# are the baselines' (width 0.5, depth 0.5, a 256-channel head as GNM's last_channel, encoding 128). ViNT takes
+# GNM's distance fix as it is; NoMaD's loss weighs distance by α = 1e-4, so its distance_weight 500 gives the
+# same effective weight as GNM's (α·w = 0.05) on the same normalised head. Both train the profile's 5 epochs.
+_CPU_TOKEN = {**_CPU_SIZES, "depth_mult": 0.5, "head_channels": 512, "encoding_size": 128}
+_CPU_TOKEN_MODELS = {
+    "vint": {**_CPU_TOKEN, **_CPU_DISTANCE},
+    "nomad": {
+        **_CPU_TOKEN,
+        "distance_weight": 500.0,
+        "distance_mean": 10.0,
+        "distance_std": 5.0,
+        "down_dims": [32, 64, 128],
+        "step_embedding": 128,
+    },
+}
 PROFILES["cpu"] = Profile(
     "cpu",
     epochs=5,
@@ -151,6 +184,7 @@ PROFILES["cpu"] = Profile(
             "coverage_samples": 16,
         },
         "gbpm": {"base_width": 16, "depth": 4},
+        **_CPU_TOKEN_MODELS,
     },
     model_epochs={"gnm": 7, "viking": 7, "lbpm": 5, "gbpm": 15},
     data={"gbpm": {"tile": 128, "tiles_per_epoch": 128}},
