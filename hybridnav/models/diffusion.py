@@ -4,7 +4,7 @@ The schedule is the one visualnav-transformer builds with `diffusers.DDPMSchedul
 beta_schedule="squaredcos_cap_v2", clip_sample=True, prediction_type="epsilon")` and the "fixed_small"
 variance diffusers defaults to (docs/facts.md). It is written out here, not imported: the arithmetic NoMaD
 uses is a few closed-form lines, while diffusers is 63 MB and 2-3 s of import on this project's CPU
-(docs/plugins.md, "NoMaD's scheduler"). tests/test_vint_nomad.py checks every coefficient and a full
+(docs/training-and-table1.md, "ViNT and NoMaD"). tests/test_vint_nomad.py checks every coefficient and a full
 denoising chain against diffusers' own scheduler wherever diffusers is installed.
 
 The U-Net follows the layout of diffusion_policy's ConditionalUnet1D that NoMaD uses: per level two residual
