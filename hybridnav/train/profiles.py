@@ -30,13 +30,47 @@ class Profile:
     channels_last: bool = False  # fp32 in channels_last memory format (docs/speed.md: 1.3-1.6x on this CPU)
 
     def model_kwargs(self, model: str) -> dict[str, Any]:
-        return dict(self.models.get(model, {}))
+        """Constructor kwargs for `model`: the entry here for a built-in, else what a registered model
+        declares for this profile next to its class (`plugin_sizes`), else none (its defaults)."""
+        if model in self.models:
+            return dict(self.models[model])
+        return plugin_sizes(model, self.name)
 
     def data_kwargs(self, model: str) -> dict[str, Any]:
         return dict(self.data.get(model, {}))
 
     def epochs_for(self, model: str) -> int:
         return int(self.model_epochs.get(model, self.epochs))
+
+
+# A profile a plugin need not declare, and the one it gets instead: the built-ins' `small` trains quick's widths.
+PROFILE_FALLBACK = {"small": "quick"}
+
+
+def plugin_sizes(model: str, profile: str) -> dict[str, Any]:
+    """The per-profile constructor kwargs a registered local model declares next to its class, as a class
+    attribute `profiles = {"quick": {...}, "cpu": {...}, "paper": {...}}`; {} when it declares none for
+    `profile` (nor for PROFILE_FALLBACK's stand-in), or when `model` is no registered local model."""
+    from hybridnav.registry import get, names
+
+    if model not in names("local_model"):
+        return {}
+    factory = get("local_model", model)
+    declared = getattr(factory, "profiles", None)
+    if declared is None:
+        return {}
+    if not isinstance(declared, dict) or not all(isinstance(v, dict) for v in declared.values()):
+        raise HybridnavError(
+            f"local_model '{model}': its class attribute `profiles` must map profile names to constructor "
+            f'kwargs, e.g. {{"cpu": {{"width": 32}}}}; got {type(declared).__name__}'
+        )
+    unknown = sorted(set(declared) - set(PROFILES))
+    if unknown:
+        raise HybridnavError(
+            f"local_model '{model}': `profiles` names unknown profile(s) {', '.join(unknown)}; profiles: "
+            f"{', '.join(PROFILES)}"
+        )
+    return dict(declared.get(profile, declared.get(PROFILE_FALLBACK.get(profile, ""), {})))
 
 
 PROFILES: dict[str, Profile] = {
