@@ -318,3 +318,44 @@ def test_train_cli_and_table1_carry_vint_and_nomad(tmp_path) -> None:
     labels = [row.split("|")[1].strip() for row in rows[1:] if not row.startswith("| ---")]
     assert labels[:2] == ["vint", "nomad"], labels
     assert all(row.rstrip(" |").endswith("—") for row in rows if row.split("|")[1].strip() in ("vint", "nomad"))
+
+
+def _drive_stack(planner, goal_images: bool, steps: int = 10) -> list:
+    """A short episode of the navigation stack on the fake world, with the fusion selector on the world's
+    true map: the same stack every local model runs in, no special case for these two."""
+    import fake_components as fakes
+
+    from hybridnav.nav.stack import Mission, NavigationStack, Robot
+    from hybridnav.types import PrivilegedInputs
+
+    stack = NavigationStack(planner, create("selector", "fusion"), fakes.Pursuit(), global_model=fakes.Truth())
+    world = fakes.FakeWorld(obstacles=2)
+    obs, _ = world.reset(seed=0, options={"start": (-5.0, 0.0, 0.0)})
+    goal_view = (np.random.default_rng(0).random((24, 32, 3)) * 255).astype(np.uint8)
+    mission = Mission(world.georef.to_latlon(np.array([[5.0, 0.0]])), goal_images=[goal_view] if goal_images else None)
+    stack.reset(
+        obs,
+        Robot(world.camera, world.georef, world.dt),
+        mission,
+        overhead=world.overhead_map(),
+        privileged=PrivilegedInputs(world.cost_grid()),
+    )
+    decisions = []
+    for _ in range(steps):
+        obs, _ = world.step(stack.act(obs), render=stack.wants_image(obs.time + world.dt))
+        if stack.last_decision is not None and (not decisions or stack.last_decision is not decisions[-1]):
+            decisions.append(stack.last_decision)
+    return decisions
+
+
+@pytest.mark.parametrize("goal_images", [False, True])
+def test_nomad_drives_in_the_stack_exploring_and_to_goal_images(goal_images) -> None:
+    torch.manual_seed(0)
+    decisions = _drive_stack(NoMaD(**TINY_NOMAD).eval(), goal_images)
+    assert decisions and all(len(d.candidates) == 8 for d in decisions)  # StackConfig's K
+    assert all((d.candidates.distance == 0).all() != goal_images for d in decisions)
+
+
+def test_vint_drives_in_the_stack_to_goal_images() -> None:
+    decisions = _drive_stack(ViNT(**TINY_VINT).eval(), goal_images=True)
+    assert decisions and all(len(d.candidates) == 1 for d in decisions)
