@@ -111,6 +111,48 @@ def components(kind: str) -> list[tuple[str, Any]]:
     return [(ep.name, ep.load()) for ep in sorted(eps, key=lambda ep: ep.name)]
 
 
+def plugin_components(kind: str) -> list[tuple[str, Any]]:
+    """The components registered for a kind that hybridnav does not ship: other packages' entry points and
+    in-process registrations (`[experiment] plugins` modules once imported)."""
+    from hybridnav.registry import get, names
+
+    shipped = {ep.name for ep in distribution("hybridnav").entry_points if ep.group == KINDS[kind]}
+    return [(name, get(kind, name)) for name in names(kind) if name not in shipped]
+
+
+def _component_sections(listing: Any) -> list[str]:
+    out: list[str] = []
+    for kind in EXPERIMENT_KINDS:
+        found = listing(kind)
+        if not found:
+            continue
+        out += ["", f"### {kind} components"]
+        for name, factory in found:
+            schema = schema_of(factory)
+            out += [
+                "",
+                f"#### `{name}`",
+                "",
+                f"`{factory.__module__}.{factory.__qualname__}`: {_summary(factory)}",
+                "",
+                *(key_table(schema) if schema.keys else ["No parameters."]),
+            ]
+    return out
+
+
+def plugin_reference() -> str:
+    """`hybridnav eval keys --plugins`: the parameters of every installed plugin component, in the layout of
+    docs/experiments.md's component sections (that file lists the built-ins only)."""
+    out = [
+        "# Plugin components: every key",
+        "",
+        "The parameters of each installed component that hybridnav does not ship, from its signature (the",
+        "built-ins are in docs/experiments.md). `hybridnav plugins` lists every registered name.",
+    ]
+    sections = _component_sections(plugin_components)
+    return "\n".join(out + (sections or ["", "No plugin components are installed."])) + "\n"
+
+
 def experiment_reference() -> str:
     """The text of docs/experiments.md."""
     agent_docs = {**attribute_docs(AgentSpec), **attribute_docs(StackConfig)}
@@ -160,18 +202,8 @@ def experiment_reference() -> str:
         "## Components",
         "",
         "The parameters of each built-in component, from its signature; what they do is in the docstring",
-        "of the class named. Plugins add components of their own (`hybridnav plugins` lists what is installed).",
+        "of the class named. Plugins add components of their own (`hybridnav plugins` lists what is installed,",
+        "`hybridnav eval keys --plugins` their parameters).",
     ]
-    for kind in EXPERIMENT_KINDS:
-        out += ["", f"### {kind} components"]
-        for name, factory in components(kind):
-            schema = schema_of(factory)
-            out += [
-                "",
-                f"#### `{name}`",
-                "",
-                f"`{factory.__module__}.{factory.__qualname__}`: {_summary(factory)}",
-                "",
-                *(key_table(schema) if schema.keys else ["No parameters."]),
-            ]
+    out += _component_sections(components)
     return "\n".join(out) + "\n"

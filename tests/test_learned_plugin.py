@@ -124,6 +124,8 @@ def test_the_example_installs_trains_with_its_quick_sizes_and_is_scored(tmp_path
     cli = [sys.executable, "-m", "hybridnav.cli.main"]
     listed = subprocess.run([*cli, "plugins"], env=env, capture_output=True, text=True, check=True).stdout
     assert "patch-mhp" in next(line for line in listed.splitlines() if line.startswith("local_model"))
+    keys = subprocess.run([*cli, "eval", "keys", "--plugins"], env=env, capture_output=True, text=True, check=True)
+    assert "#### `patch-mhp`" in keys.stdout and "| `hypotheses` | integer | `4` |" in keys.stdout
     out = tmp_path / "run"
     size = ["--model-param", f"image_width={W}", "--model-param", f"image_height={H}"]
     train = [*cli, "train", "patch-mhp", "--quick", "--epochs", "1", "--data", str(data), "--out", str(out), *size]

@@ -100,9 +100,9 @@ def run_report(args: argparse.Namespace) -> int:
 
 
 def run_keys(args: argparse.Namespace) -> int:
-    from hybridnav.eval.schema_doc import experiment_reference
+    from hybridnav.eval.schema_doc import experiment_reference, plugin_reference
 
-    print(experiment_reference(), end="")
+    print(plugin_reference() if args.plugins else experiment_reference(), end="")
     return 0
 
 
@@ -164,4 +164,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.set_defaults(func=run_report)
 
     k = verbs.add_parser("keys", help="every key of an experiment file, as Markdown (docs/experiments.md)")
+    k.add_argument(
+        "--plugins",
+        action="store_true",
+        help="the parameters of the installed plugin components instead (docs/experiments.md has the built-ins)",
+    )
     k.set_defaults(func=run_keys)
