@@ -7,7 +7,8 @@ Architecture:
   stacked on channels), sinusoidal positions, a 4-layer pre-norm Transformer (4 heads, FF ×4);
 - goal masking: with the goal masked no token attends to the goal token, and the encoding is the mean of
   the other P + 1 output tokens; without, the mean of all P + 2;
-- a distance head on the encoding (256 → 64 → 16 → 1, ReLU), as NoMaD's DenseNetwork;
+- a distance head on the encoding (256 → 64 → 16 → 1, ReLU), as NoMaD's DenseNetwork (hidden widths kept ≥ 16
+  at narrower encodings);
 - a 1-D conditional U-Net (down dims [64, 128, 256], hybridnav.models.diffusion) that predicts the noise
   added to the action sequence: H = 8 (x, y) deltas in waypoint-spacing units, normalised to [−1, 1] with
   visualnav-transformer's action statistics (min (−2.5, −4), max (5, 4));
@@ -103,12 +104,15 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
         self.compress_obs = nn.Linear(self.obs_encoder.out_dim, encoding_size)
         self.compress_goal = nn.Linear(self.goal_encoder.out_dim, encoding_size)
         self.transformer = TokenTransformer(encoding_size, context_size + 2, num_layers, num_heads, ff_factor, dropout)
+        # NoMaD's DenseNetwork: E → E/4 → E/16 → 1; below the published E = 256 its hidden widths stay ≥ 16, since
+        # a 2-unit ReLU layer (E = 32) dies easily and leaves the distance constant.
+        hidden = (max(16, encoding_size // 4), max(16, encoding_size // 16))
         self.distance_net = nn.Sequential(
-            nn.Linear(encoding_size, encoding_size // 4),
+            nn.Linear(encoding_size, hidden[0]),
             nn.ReLU(),
-            nn.Linear(encoding_size // 4, max(1, encoding_size // 16)),
+            nn.Linear(hidden[0], hidden[1]),
             nn.ReLU(),
-            nn.Linear(max(1, encoding_size // 16), 1),
+            nn.Linear(hidden[1], 1),
         )
         self.noise_net = ConditionalUNet1D(2, encoding_size, down_dims, step_embedding)
         self.schedule = DDPMSchedule(diffusion_steps)

@@ -210,7 +210,10 @@ def test_onnxruntime_gives_the_torch_candidates(batch, name, kwargs) -> None:
         np.testing.assert_allclose(eager.distance, exported.distance, atol=1e-3, rtol=0)
 
 
-# Learning: a few hundred steps of a tiny model on six drives, measured on three held-out ones.
+# Learning: a hundred steps of a tiny model on 16 drives, measured on three held-out ones. The distance loss is
+# weighted so that α·w = 0.5 for both models: at α·w = 0.05 (GNM's cpu-plan weight) NoMaD's distance learned in
+# one of three seeds and ViNT's MSE fell in two; at 0.5 ViNT learned in every seed tried at lr 2e-3, and NoMaD at
+# lr 1e-3 (at 2e-3 its distance loss fell, then climbed back in two seeds of three).
 STEPS = 100  # about 20 s a model on one niced core
 
 
@@ -238,14 +241,14 @@ class HeldOut:
         }
 
 
-def train_tiny(model: torch.nn.Module, horizon: int, measure) -> tuple[dict, dict]:
+def train_tiny(model: torch.nn.Module, horizon: int, measure, lr: float) -> tuple[dict, dict]:
     """STEPS AdamW steps on batches of 48 training samples; `measure(model)` before and after, in eval mode."""
-    train = index(range(6), horizon)
+    train = index(range(16), horizon)
     full = train.batch(np.arange(len(train)))
     model.eval()
     before = measure(model)
     torch.manual_seed(0)
-    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr)
     rng = np.random.default_rng(0)
     model.train()
     for _ in range(STEPS):
@@ -261,10 +264,10 @@ def train_tiny(model: torch.nn.Module, horizon: int, measure) -> tuple[dict, dic
 def test_tiny_vint_learns_distance_on_held_out_drives() -> None:
     held_out = HeldOut(horizon=5)
     torch.manual_seed(0)
-    model = ViNT(**{**TINY_VINT, "dropout": 0.0, "distance_mean": 6.0, "distance_std": 3.0, "distance_weight": 0.1})
-    before, after = train_tiny(model, 5, held_out.scores)
-    # measured (100 steps): MSE 17.7 → 6.1 steps², far/close 0% → 100% (chance 50%)
-    assert after["mse"] < 0.8 * before["mse"] and after["far_close"] >= 0.75, (before, after)
+    model = ViNT(**{**TINY_VINT, "dropout": 0.0, "distance_mean": 6.0, "distance_std": 3.0, "distance_weight": 1.0})
+    before, after = train_tiny(model, 5, held_out.scores, lr=2e-3)
+    # measured, seeds 0-2: MSE 17.7 → 1.3-1.7 steps², far/close 0% → 100% (chance 50%)
+    assert after["mse"] < 0.5 * before["mse"] and after["far_close"] >= 0.85, (before, after)
 
 
 def test_tiny_nomad_learns_denoising_and_distance_on_held_out_drives() -> None:
@@ -282,14 +285,13 @@ def test_tiny_nomad_learns_denoising_and_distance_on_held_out_drives() -> None:
         return scores
 
     torch.manual_seed(0)
-    # α·w = 0.05, GNM's effective distance weight in the cpu plan: with the published α = 1e-4 alone the
-    # distance head gets almost no gradient in a few hundred steps.
-    model = NoMaD(**{**TINY_NOMAD, "dropout": 0.0, "distance_mean": 6.0, "distance_std": 3.0, "distance_weight": 500.0})
-    before, after = train_tiny(model, 8, measure)
-    # measured (100 steps): denoising MSE 1.2 → about 0.1; distance MSE 18.4 → 10.7 steps², far/close 47% → 100%.
-    # The distance figure moved between runs (150 steps once gave MSE 17.3 with far/close 82%), hence loose bounds.
+    model = NoMaD(
+        **{**TINY_NOMAD, "dropout": 0.0, "distance_mean": 6.0, "distance_std": 3.0, "distance_weight": 5000.0}
+    )
+    before, after = train_tiny(model, 8, measure, lr=1e-3)
+    # measured, four seeds: distance MSE 18 → 3.5-10.8 steps², far/close about 45% → 90-100%; denoising MSE 1.2 → 0.1
     assert after["diffusion_mse"] < 0.6 * before["diffusion_mse"], (before, after)
-    assert after["mse"] < before["mse"] and after["far_close"] >= 0.75, (before, after)
+    assert after["mse"] < 0.75 * before["mse"] and after["far_close"] >= 0.8, (before, after)
     torch.manual_seed(0)
     explore = model.propose(first_decision(held_out.batches[0], goal=False), 8)
     assert len({tuple(np.round(w.ravel(), 5)) for w in explore.waypoints}) == 8  # denoised samples differ

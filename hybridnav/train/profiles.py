@@ -162,14 +162,15 @@ _CPU_SIZES = {"width_mult": 0.5, "image_width": 64, "image_height": 48}
 _CPU_DISTANCE = {"distance_weight": 0.1, "distance_mean": 10.0, "distance_std": 5.0}
 # ViNT and NoMaD (issue 21): not yet in the cpu plan, and these sizes are not calibrated by a run. The encoders
 # are the baselines' (width 0.5, depth 0.5, a 256-channel head as GNM's last_channel, encoding 128). ViNT takes
-# GNM's distance fix as it is; NoMaD's loss weighs distance by α = 1e-4, so its distance_weight 500 gives the
-# same effective weight as GNM's (α·w = 0.05) on the same normalised head. Both train the profile's 5 epochs.
+# GNM's distance fix as it is (α·w = 0.05). NoMaD's loss weighs distance by α = 1e-4; distance_weight 5000
+# makes α·w = 0.5 on the same normalised head: on tests/test_vint_nomad.py's toy drives α·w = 0.05 left its
+# distance unlearnt in two seeds of three and 0.5 learnt it in every seed tried. Both train the profile's 5 epochs.
 _CPU_TOKEN = {**_CPU_SIZES, "depth_mult": 0.5, "head_channels": 512, "encoding_size": 128}
 _CPU_TOKEN_MODELS = {
     "vint": {**_CPU_TOKEN, **_CPU_DISTANCE},
     "nomad": {
         **_CPU_TOKEN,
-        "distance_weight": 500.0,
+        "distance_weight": 5000.0,
         "distance_mean": 10.0,
         "distance_std": 5.0,
         "down_dims": [32, 64, 128],
