@@ -24,7 +24,8 @@ mask (2 < d < 10) like every other model, at the Dual-BEV paper's 128×96 instea
 candidate carries the predicted temporal distance to that goal. With goal=None the goal is masked
 (exploration): there is no goal to measure a distance to, so every candidate's distance is 0 and a selector
 ranks them on the map and the goal direction alone. The K samples go through each of the 10 denoising steps
-as one batch: 10 U-Net calls per decision whatever K is. gnss_offset is NaN (not predicted). Sampling uses
+as one batch: 10 U-Net calls per decision whatever K is. Observation tokens are kept by frame id, as ViNT's.
+gnss_offset is NaN (not predicted). Sampling uses
 the global torch RNG, so seed_everything(seed) makes it repeatable.
 """
 
@@ -38,7 +39,16 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from hybridnav.baselines.vint import DepthMult, FFFactor, Heads, Layers, propose_inputs, split_frames
+from hybridnav.baselines.vint import (
+    DepthMult,
+    FFFactor,
+    Heads,
+    Layers,
+    TokenCache,
+    clear_tokens,
+    propose_inputs,
+    split_frames,
+)
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.models.diffusion import ConditionalUNet1D, DDPMSchedule
@@ -46,7 +56,7 @@ from hybridnav.models.efficientnet import EfficientNetEncoder
 from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import DistanceMean, DistanceStd, masked_mse
 from hybridnav.models.tokens import TokenTransformer
-from hybridnav.schema import Count, Fraction, ImageSize, Positive, Range, WidthMult, checked
+from hybridnav.schema import Count, Fraction, ImageSize, NonNegativeInt, Positive, Range, WidthMult, checked
 from hybridnav.types import Candidates, DecisionInput
 
 # visualnav-transformer's data_config.yaml action_stats: per-step (x, y) deltas in waypoint-spacing units.
@@ -81,10 +91,12 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
         waypoint_spacing: Positive = 0.25,
         image_width: ImageSize = 128,
         image_height: ImageSize = 96,
+        cache_size: NonNegativeInt = 16,
     ) -> None:
         super().__init__()
         down_dims = [int(d) for d in down_dims]
         self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        self.token_cache = TokenCache(cache_size)
         if not down_dims or min(down_dims) < 1:
             raise HybridnavError(f"nomad: down_dims must be one or more positive widths, got {down_dims}")
         multiple = 2 ** (len(down_dims) - 1)
@@ -121,6 +133,10 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)
+
+    def weights_changed(self) -> None:  # cached tokens came from the old weights too
+        super().weights_changed()
+        clear_tokens(self)
 
     # The vision encoder: tokens, then the Transformer and the (masked) mean over its outputs.
     def fuse(self, tokens: torch.Tensor, goal_masked: torch.Tensor) -> torch.Tensor:
@@ -213,7 +229,7 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
             raise HybridnavError(f"nomad.propose: num_candidates must be >= 1, got {num_candidates}")
         obs, goal_stack = propose_inputs(self, decision, "nomad")
         with self.evaluating():
-            obs_tokens = self.run_part("obs", obs)[None]  # (1, P+1, E)
+            obs_tokens = self.token_cache.tokens(obs, decision.frame_ids, lambda f: self.run_part("obs", f))[None]
             if goal_stack is None:  # goal masked: its token is never attended to, so any value does
                 goal_token, masked = torch.zeros_like(obs_tokens[:, :1]), torch.ones(1, device=obs.device)
             else:

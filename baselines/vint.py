@@ -20,11 +20,15 @@ GNM, this ViNT is a goal-image model. `propose` returns ONE deterministic candid
 gnss_offset NaN (not predicted), and goal=None raises. NoMaD (baselines/nomad.py) is the explorer.
 
 The context frames are encoded one by one (as published), so a training batch encodes each distinct frame
-once (the shared-frame batch layout, hybridnav.interfaces.LearnedLocalModel), not once per sample.
+once (the shared-frame batch layout, hybridnav.interfaces.LearnedLocalModel), not once per sample, and a
+decision step keeps their tokens by frame id (`TokenCache`, `cache_size` frames): with a sliding context it
+encodes the new frame only, plus the goal stack, which changes with every current frame.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Sequence
 from typing import Annotated, Any
 
 import numpy as np
@@ -46,7 +50,7 @@ from hybridnav.models.heads import (
     waypoint_targets,
 )
 from hybridnav.models.tokens import TokenTransformer
-from hybridnav.schema import Count, Fraction, ImageSize, Positive, Range, WidthMult, checked
+from hybridnav.schema import Count, Fraction, ImageSize, NonNegativeInt, Positive, Range, WidthMult, checked
 from hybridnav.types import Candidates, DecisionInput
 
 Layers = Annotated[int, Range(ge=1, le=24, why="Transformer layers; each adds its weights and a step's time")]
@@ -74,6 +78,44 @@ def split_frames(
     return frames[distinct], where, goal_stack
 
 
+class TokenCache:
+    """Observation tokens by frame id, least recently used first out: a decision step with a sliding context
+    window encodes its new frame only. Tokens are valid for the weights they came from; the models clear the
+    cache whenever those change (ExportableModule.weights_changed)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.entries: OrderedDict[Hashable, torch.Tensor] = OrderedDict()
+        self.stats = {"hits": 0, "misses": 0}
+
+    def clear(self) -> None:
+        self.entries.clear()
+
+    def tokens(
+        self, frames: torch.Tensor, ids: Sequence[Hashable] | None, encode: Callable[[torch.Tensor], torch.Tensor]
+    ) -> torch.Tensor:
+        """(F, E) tokens of frames (F, 3, H, W) named `ids` (None: no ids, encode them all)."""
+        if ids is None or self.size == 0:
+            return encode(frames)
+        ids = list(ids)
+        if len(ids) != len(frames):
+            raise HybridnavError(f"decision: {len(ids)} frame ids for {len(frames)} frames; give one id per frame")
+        missing = [i for i, k in enumerate(ids) if k not in self.entries]
+        self.stats["hits"] += len(ids) - len(missing)
+        self.stats["misses"] += len(missing)
+        fresh = dict(zip(missing, encode(frames[missing]))) if missing else {}
+        out = []
+        for i, k in enumerate(ids):
+            if i in fresh:
+                self.entries[k] = fresh[i]
+            else:
+                self.entries.move_to_end(k)
+            out.append(self.entries[k])
+        while len(self.entries) > self.size:
+            self.entries.popitem(last=False)
+        return torch.stack(out)
+
+
 @checked
 class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
     """EfficientNet tokens of the context, the current view and the goal → Transformer → distance, waypoints."""
@@ -97,9 +139,11 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
         waypoint_spacing: Positive = 0.25,
         image_width: ImageSize = 128,
         image_height: ImageSize = 96,
+        cache_size: NonNegativeInt = 16,
     ) -> None:
         super().__init__()
         self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        self.token_cache = TokenCache(cache_size)
         self.context_size, self.horizon = context_size, horizon
         self.alpha, self.distance_weight = alpha, distance_weight
         self.distance_mean, self.distance_std = distance_mean, distance_std
@@ -118,6 +162,10 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)
+
+    def weights_changed(self) -> None:  # cached tokens came from the old weights too
+        super().weights_changed()
+        clear_tokens(self)
 
     # The decision step's parts: per-frame tokens, the goal token, and the Transformer with its heads.
     def encode_obs(self, frames: torch.Tensor) -> torch.Tensor:
@@ -176,13 +224,21 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
             )
         obs, goal_stack = propose_inputs(self, decision, "vint")
         with self.evaluating():
-            tokens = torch.cat([self.run_part("obs", obs)[None], self.run_part("goal", goal_stack)[:, None]], dim=1)
+            obs_tokens = self.token_cache.tokens(obs, decision.frame_ids, lambda f: self.run_part("obs", f))
+            tokens = torch.cat([obs_tokens[None], self.run_part("goal", goal_stack)[:, None]], dim=1)
             distance, actions = self.run_part("decode", tokens)
         waypoints = actions.cpu().numpy().astype(np.float64)
         waypoints[..., :2] *= self.waypoint_spacing
         return Candidates(
             waypoints=waypoints, distance=distance.cpu().numpy().astype(np.float64), gnss_offset=np.full((1, 2), np.nan)
         )
+
+
+def clear_tokens(model: nn.Module) -> None:
+    """Empty a model's TokenCache, if it has one yet (weights change during construction too)."""
+    cache = model.__dict__.get("token_cache")
+    if cache is not None:
+        cache.clear()
 
 
 class _Decoder(nn.Module):

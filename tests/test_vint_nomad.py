@@ -210,6 +210,29 @@ def test_onnxruntime_gives_the_torch_candidates(batch, name, kwargs) -> None:
         np.testing.assert_allclose(eager.distance, exported.distance, atol=1e-3, rtol=0)
 
 
+@pytest.mark.parametrize("cls,kwargs", [(ViNT, TINY_VINT), (NoMaD, TINY_NOMAD)])
+def test_cached_tokens_give_the_cold_candidates_on_a_sliding_window(cls, kwargs) -> None:
+    torch.manual_seed(0)
+    cached = cls(**kwargs).eval()
+    cold = cls(**{**kwargs, "cache_size": 0}).eval()
+    cold.load_state_dict(cached.state_dict())
+    frames = torch.rand(8, 3, H, W, generator=torch.Generator().manual_seed(1))
+    p = kwargs["context_size"]
+    for t in range(p, 7):
+        decision = DecisionInput(
+            current=frames[t], context=frames[t - p : t], goal=frames[7], frame_ids=list(range(t - p, t + 1))
+        )
+        torch.manual_seed(t)
+        a = cached.propose(decision, 3)
+        torch.manual_seed(t)
+        b = cold.propose(decision, 3)
+        np.testing.assert_allclose(a.waypoints, b.waypoints, atol=1e-5)
+        np.testing.assert_allclose(a.distance, b.distance, atol=1e-5)
+    assert cached.token_cache.stats == {"hits": 3 * p, "misses": p + 1 + 3}  # one new frame a step after the first
+    cached.train()
+    assert not cached.token_cache.entries  # new weights, no stale tokens
+
+
 # Learning: a hundred steps of a tiny model on 16 drives, measured on three held-out ones. The distance loss is
 # weighted so that α·w = 0.5 for both models: at α·w = 0.05 (GNM's cpu-plan weight) NoMaD's distance learned in
 # one of three seeds and ViNT's MSE fell in two; at 0.5 ViNT learned in every seed tried at lr 2e-3, and NoMaD at
