@@ -25,8 +25,8 @@ candidate carries the predicted temporal distance to that goal. With goal=None t
 (exploration): there is no goal to measure a distance to, so every candidate's distance is 0 and a selector
 ranks them on the map and the goal direction alone. The K samples go through each of the 10 denoising steps
 as one batch: 10 U-Net calls per decision whatever K is. Observation tokens are kept by frame id, as ViNT's.
-gnss_offset is NaN (not predicted). Sampling uses
-the global torch RNG, so seed_everything(seed) makes it repeatable.
+gnss_offset is NaN (not predicted). Sampling uses the global torch RNG, so seed_everything(seed) makes it
+repeatable.
 """
 
 from __future__ import annotations
