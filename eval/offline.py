@@ -324,7 +324,7 @@ def run_offline(
         if prov.kind != "local_model":
             raise HybridnavError(
                 f"{prov.checkpoint_dir}/config.json: kind is '{prov.kind}', Table I "
-                "scores local models (lbpm, gnm, viking) only"
+                "scores learned local models (lbpm, gnm, viking, vint, nomad, plugins) only"
             )
         declared = labels[label][0].lower()  # a label that names a model (GNM, viking) claims to be it
         if declared in names("local_model"):
