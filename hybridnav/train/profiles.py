@@ -2,7 +2,8 @@
 
 A profile fixes the optimiser settings, how many samples are used, and the model constructor
 kwargs per model name. Command-line flags override the optimiser settings; the model kwargs are
-saved in each checkpoint's config.json, so a table always says which profile produced it.
+saved in each checkpoint's config.json, so a table always says which profile produced it. A plugin
+model declares its own kwargs per profile next to its class (`plugin_sizes`, docs/plugins.md section 4).
 """
 
 from __future__ import annotations
