@@ -264,8 +264,8 @@ class HeldOut:
         }
 
 
-def train_tiny(model: torch.nn.Module, horizon: int, measure, lr: float) -> tuple[dict, dict]:
-    """STEPS AdamW steps on batches of 48 training samples; `measure(model)` before and after, in eval mode."""
+def train_tiny(model: torch.nn.Module, horizon: int, measure, lr: float, steps: int = STEPS) -> tuple[dict, dict]:
+    """`steps` AdamW steps on batches of 48 training samples; `measure(model)` before and after, in eval mode."""
     train = index(range(16), horizon)
     full = train.batch(np.arange(len(train)))
     model.eval()
@@ -274,7 +274,7 @@ def train_tiny(model: torch.nn.Module, horizon: int, measure, lr: float) -> tupl
     opt = torch.optim.AdamW(model.parameters(), lr=lr)
     rng = np.random.default_rng(0)
     model.train()
-    for _ in range(STEPS):
+    for _ in range(steps):
         ids = torch.from_numpy(rng.choice(len(train), size=min(48, len(train)), replace=False))
         loss, _ = model.loss({**full, **{k: v[ids] for k, v in full.items() if k != "frames"}})
         opt.zero_grad()
@@ -384,3 +384,26 @@ def test_nomad_drives_in_the_stack_exploring_and_to_goal_images(goal_images) -> 
 def test_vint_drives_in_the_stack_to_goal_images() -> None:
     decisions = _drive_stack(ViNT(**TINY_VINT).eval(), goal_images=True)
     assert decisions and all(len(d.candidates) == 1 for d in decisions)
+
+
+@pytest.mark.slow
+def test_tiny_nomad_samples_concentrate_as_it_learns() -> None:
+    """400 steps (about 80 s): exploration samples from one view gather (spread 6 m after 100 steps, 0.8 m
+    measured after 400) and goal-conditioned samples end near the label (median 0.6 m off, labels about 2 m out)."""
+    held_out = HeldOut(horizon=8)
+    torch.manual_seed(0)
+    model = NoMaD(
+        **{**TINY_NOMAD, "dropout": 0.0, "distance_mean": 6.0, "distance_std": 3.0, "distance_weight": 5000.0}
+    )
+    train_tiny(model, 8, held_out.scores, lr=1e-3, steps=400)
+    batch, samples = held_out.batches[0], held_out.close
+    spreads, errors = [], []
+    for i in range(0, len(samples), 10):
+        frames = batch["frames"]
+        context, current = frames[batch["context_idx"][i]], frames[batch["current_idx"][i]]
+        torch.manual_seed(i)
+        spreads.append(model.propose(DecisionInput(current=current, context=context), 8).spread())
+        goal = frames[batch["goal_idx"][i]]
+        ends = model.propose(DecisionInput(current=current, context=context, goal=goal), 8).waypoints[:, -1, :2]
+        errors.append(np.linalg.norm(ends.mean(axis=0) - samples.waypoints[i, -1, :2]))
+    assert np.median(spreads) < 1.5 and np.median(errors) < 1.0, (np.median(spreads), np.median(errors))
