@@ -28,7 +28,7 @@ class Profile:
     lr_schedule: str = "constant"  # see hybridnav.train.trainer.lr_at
     neighbour_run: int = 1  # local models: runs of consecutive samples per shuffle unit
     image_size: tuple[int, int] = (128, 96)  # (width, height) local models read the frames at
-    channels_last: bool = False  # fp32 in channels_last memory format (docs/speed.md: 1.3-1.6x on this CPU)
+    channels_last: bool = False  # fp32 in channels_last memory format (docs/speed.md: 1.10-1.25x on this CPU)
 
     def model_kwargs(self, model: str) -> dict[str, Any]:
         """Constructor kwargs for `model`: the entry here for a built-in, else what a registered model
@@ -155,7 +155,7 @@ PROFILES["small"] = Profile(
 #   normalised (it predicts (d − 10) / 5 steps). With the published weights their distance heads sat at the
 #   labels' variance for most of the hour, and when they left it decided their Table I rows (issue 20);
 #   docs/reproducing.md has the probes that chose this.
-# - channels_last in fp32: 1.3–1.6× faster steps on this CPU (benchmarks/bench_train_step.py --breakdown),
+# - channels_last in fp32: 1.10–1.25× faster steps on this CPU (benchmarks/bench_train_step.py --breakdown),
 #   which pays for the baselines' extra epochs (a 10-epoch GNM probe peaked at epoch 6 and then overfitted).
 # - epochs: the hour goes where it buys most (docs/reproducing.md): LBPM still rose at its last epoch in
 #   every measured run, and the baselines climb for longer than their old 5–6 epochs allowed.
