@@ -12,19 +12,14 @@ refuse every resume). Helpers a component imports from other modules are covered
 from __future__ import annotations
 
 import hashlib
-import inspect
 import sys
 from functools import cache
 from importlib.metadata import packages_distributions, version
-from pathlib import Path
 from typing import Any
 
 from hybridnav.config import ComponentSpec
 from hybridnav.registry import get
-
-
-def _file_sha256(path: str) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+from hybridnav.source_identity import module_hashes
 
 
 @cache
@@ -33,18 +28,10 @@ def _version(top: str) -> str | None:
     return f"{dists[0]} {version(dists[0])}" if dists else None
 
 
-def _modules(factory: Any) -> list[str]:
-    top = factory.__module__.split(".")[0]
-    classes = inspect.getmro(factory) if isinstance(factory, type) else (factory,)
-    names = {c.__module__ for c in classes if c.__module__.split(".")[0] == top}
-    return sorted(n for n in names if getattr(sys.modules.get(n), "__file__", None))
-
-
 def component_code(spec: ComponentSpec) -> dict[str, Any]:
     """{"name", "version", "modules": {module: sha256 of its source, 16 hex digits}} of one component."""
     factory = get(spec.kind, spec.name)
-    modules = {m: _file_sha256(sys.modules[m].__file__) for m in _modules(factory)}
-    return {"name": spec.name, "version": _version(factory.__module__.split(".")[0]), "modules": modules}
+    return {"name": spec.name, "version": _version(factory.__module__.split(".")[0]), "modules": module_hashes(factory)}
 
 
 def agent_code(components: dict[str, ComponentSpec | None]) -> dict[str, dict[str, Any]]:

@@ -27,6 +27,7 @@ import importlib
 import json
 import os
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ from torch import nn
 
 from hybridnav.errors import HybridnavError
 from hybridnav.registry import KINDS, create
+from hybridnav.source_identity import staleness
 
 FORMAT = "hybridnav-checkpoint/1"
 POINTER = "latest.json"
@@ -107,12 +109,14 @@ def save_checkpoint(
     trainer: dict[str, Any] | None = None,
     tag: str = "final",
     chosen: bool = False,
+    trained_with: dict[str, Any] | None = None,
 ) -> Path:
     """Write model (+ optimizer and trainer state) as OUT/<tag>/ and point latest.json at it.
 
     kind is a registry kind ("local_model", ...) or "network" for entries of NETWORKS. Returns the
     checkpoint directory. With `chosen`, chosen.json points at it too. OUT keeps the checkpoints the
-    two pointers name: the others are removed once the pointers have moved.
+    two pointers name: the others are removed once the pointers have moved. `trained_with`
+    (source_identity.trained_with) lets loading tell when the code has moved on since.
     """
     if kind != "network" and kind not in KINDS:
         raise HybridnavError(f"save_checkpoint: unknown kind '{kind}'; use one of {', '.join(KINDS)} or 'network'")
@@ -143,6 +147,8 @@ def save_checkpoint(
         "config": config_fn(),
         "weights_sha256": file_sha256(tmp / WEIGHTS),
     }
+    if trained_with is not None:
+        meta["trained_with"] = trained_with
     try:
         (tmp / CONFIG).write_text(json.dumps(meta, indent=2, sort_keys=True), encoding="utf-8")
     except TypeError as exc:
@@ -288,7 +294,28 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> nn.Modul
     meta = read_config(ckpt)
     model = _rebuild(ckpt, meta)
     _fill(model, _verified_weights(ckpt, meta), meta)
+    _warn_if_stale(ckpt, meta, model)
     return model.to(device).eval()
+
+
+_WARNED: set[Path] = set()
+
+
+def _warn_if_stale(ckpt: Path, meta: dict[str, Any], model: nn.Module) -> None:
+    """One line on stderr, once per checkpoint and process, when the code moved on since it was trained.
+
+    Weights that no longer fit are an error (_fill); weights that fit but were trained on another model
+    or world still run, and their recorded figures may no longer describe what runs now."""
+    changes = staleness(meta.get("trained_with"), model)
+    if not changes or ckpt in _WARNED:
+        return
+    _WARNED.add(ckpt)
+    retrain = meta.get("retrain") or f"hybridnav train {meta['name']} --data DIR --out {ckpt.parent}"
+    print(
+        f"warning: {ckpt}: {'; '.join(changes)} since it was trained, so its recorded figures may not hold; "
+        f"retrain with `{retrain}`",
+        file=sys.stderr,
+    )
 
 
 # (weights sha256, kind/name/config) of checkpoints verify_checkpoint has rebuilt in this process.

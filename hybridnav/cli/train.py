@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+from pathlib import Path
 from typing import Any
 
 from hybridnav.cli.params import count, key_value, positive
@@ -205,7 +206,20 @@ def _train(args: argparse.Namespace) -> int:
         f"training {args.model} ({profile.name} profile) on {args.data}; checkpoints in {args.out} "
         f"(rerun the same command to resume)"
     )
-    history = fit(model, data, args.out, model_name=args.model, kind=kind, evaluate=evaluate, select=select, **settings)
+    from hybridnav.data.generate import read_manifest
+
+    generated = read_manifest(Path(args.data)) if Path(args.data).is_dir() else None
+    history = fit(
+        model,
+        data,
+        args.out,
+        model_name=args.model,
+        kind=kind,
+        evaluate=evaluate,
+        select=select,
+        data_world_generator=(generated or {}).get("world_generator"),
+        **settings,
+    )
     best = select.best(history)
     if best is not None:
         print(

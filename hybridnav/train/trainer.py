@@ -39,6 +39,7 @@ from hybridnav.interfaces import require_learned
 from hybridnav.lock import writer_lock
 from hybridnav.precision import check_bf16
 from hybridnav.progress import bar
+from hybridnav.source_identity import trained_with
 from hybridnav.train.curves import write_curves
 from hybridnav.train.schedule import LR_SCHEDULES, lr_at
 
@@ -191,6 +192,7 @@ def fit(
     channels_last: bool = False,
     lr_schedule: str = "constant",
     select: Selection = Selection(),
+    data_world_generator: str | None = None,
 ) -> list[dict[str, Any]]:
     """Train with Adam (the paper's lr 5e-4, batch 32, 30 epochs), checkpointing every epoch.
 
@@ -200,7 +202,9 @@ def fit(
     With resume, an existing checkpoint in out_dir is continued from its last complete epoch; the
     settings must match. bf16 autocast + channels_last roughly halve CPU step time (docs/facts.md)
     but change the numbers, so they are part of the saved settings. `select` names the validation figure
-    that chooses the kept epoch (chosen.json). Returns the per-epoch history.
+    that chooses the kept epoch (chosen.json). `data_world_generator` is the generator hash of the data's
+    manifest, recorded in every checkpoint so loading can warn once the simulator has changed. Returns the
+    per-epoch history.
     """
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise HybridnavError(f"fit: epochs ({epochs}), batch size ({batch_size}) and lr ({lr}) must be positive")
@@ -297,6 +301,7 @@ def fit(
                 },
                 tag=f"epoch_{epoch + 1:04d}",
                 chosen=best is record,
+                trained_with=trained_with(model, data_world_generator),
             )
             write_curves(out, history, f"{model_name} ({out})", chosen_epoch=best["epoch"])
             print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items()))
