@@ -16,6 +16,7 @@ from hybridnav.checkpoint import CONFIG, POINTER, file_sha256
 from hybridnav.config import ComponentSpec
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.provenance import checkpoint_provenance, require_model
+from hybridnav.pretrained import is_pretrained
 from hybridnav.registry import get
 from hybridnav.schema import is_path, schema_of
 
@@ -40,7 +41,7 @@ def _missing(path: str, where: str, fix: str) -> HybridnavError:
 def checkpoint_input(path: str, where: str, kind: str, name: str) -> dict[str, Any]:
     """Provenance of a checkpoint declared as the `kind` component `name`; refuses one holding another model."""
     train = f"train it with `hybridnav train {name} --data DIR --out {path}` or fix the path"
-    if not Path(path).exists():
+    if not is_pretrained(path) and not Path(path).exists():
         raise _missing(path, where, train)
     try:
         prov = checkpoint_provenance(path)

@@ -38,7 +38,7 @@ import torch
 from torch import nn
 
 from hybridnav.checkpoint import load_model, read_config
-from hybridnav.data.samples import SampleIndex
+from hybridnav.data.samples import SampleIndex, frames_needed
 from hybridnav.device import resolve_device
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.provenance import (
@@ -311,9 +311,12 @@ def run_offline(
     dataset: str | None = None,
     device: str = "auto",
     seed: int = 0,
+    every_recording: bool = False,
 ) -> dict[str, dict[str, Any]]:
     """Score every checkpoint on the data dir's test split and write Table I; returns the rows. A label
-    with a list of checkpoints (one per training seed) gives a row per seed and their mean."""
+    with a list of checkpoints (one per training seed) gives a row per seed and their mean. With
+    `every_recording` the whole data dir is the test set: data generated apart from every training run
+    (`reproduce --plan pretrained`), which has no train side to split off."""
     dev = resolve_device(device)
     models = {k: [Path(p) for p in v] if isinstance(v, (list, tuple)) else [Path(v)] for k, v in models.items()}
     by_path = {p: checkpoint_provenance(p) for paths in models.values() for p in paths}  # before reading data
@@ -344,7 +347,11 @@ def run_offline(
         size = (int(prov.config.get("image_width", 128)), int(prov.config.get("image_height", 96)))
         if size not in by_size:
             trajectories = read_trajectories(data_dir, dataset, image_width=size[0], image_height=size[1])
-            test = split_trajectories(data_dir, trajectories).test
+            test = (
+                [t for t in trajectories if len(t) >= frames_needed(CONTEXT_SIZE, HORIZON)]
+                if every_recording
+                else split_trajectories(data_dir, trajectories).test
+            )
             test_index = SampleIndex(
                 test, context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=HORIZON, seed=seed + 1
             )
@@ -357,9 +364,10 @@ def run_offline(
             "provenance": prov.to_dict(),
             **({"group": group, "train_seed": prov.seed} if len(models[group]) > 1 else {}),
         }
+    split = "every recording, held out from training" if every_recording else f"split {Path(data_dir) / 'split.json'}"
     notes = [
         f"data: {data_dir} ({len(test)} test trajectories from {len({recording(t.name) for t in test})} "
-        f"recordings; split {Path(data_dir) / 'split.json'})"
+        f"recordings; {split})"
     ]
     write_tables(rows, Path(out_dir), notes)
     return rows

@@ -38,6 +38,7 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.pretrained import is_pretrained, pretrained_dir
 from hybridnav.registry import KINDS, create
 from hybridnav.source_identity import staleness
 
@@ -181,8 +182,9 @@ def _pointer_target(out: Path, pointer_name: str = POINTER) -> str | None:
 
 def resolve(path: str | Path, latest: bool = False) -> Path:
     """A training output dir or a checkpoint dir itself → the checkpoint dir. A training dir gives its
-    chosen epoch (chosen.json) when it has one, else, or with `latest`, the last epoch (latest.json)."""
-    path = Path(path)
+    chosen epoch (chosen.json) when it has one, else, or with `latest`, the last epoch (latest.json).
+    `pretrained:<name>` gives a checkpoint shipped with the package (hybridnav.pretrained)."""
+    path = pretrained_dir(path) if is_pretrained(path) else Path(path)
     if (path / CONFIG).is_file():
         return path
     names = (POINTER,) if latest else (CHOSEN, POINTER)

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from hybridnav.errors import HybridnavError
+from hybridnav.pretrained import is_pretrained
 from hybridnav.registry import create, get
 from hybridnav.schema import is_path, schema_of
 
@@ -105,7 +106,10 @@ def check_finite(value: Any, where: str, key: str = "") -> None:
 
 
 def resolve_path(value: str, base: Path | None) -> str:
-    """A path written in a file, absolute: relative ones are taken from `base` (the file's folder)."""
+    """A path written in a file, absolute: relative ones are taken from `base` (the file's folder). A shipped
+    checkpoint's name (`pretrained:lbpm`) is no path and stays as written."""
+    if is_pretrained(value):
+        return value
     path = Path(value).expanduser()
     return str(path if path.is_absolute() or base is None else (base / path).resolve())
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import subprocess
 import sys
 from functools import cache
 from pathlib import Path
@@ -72,3 +73,21 @@ def staleness(recorded: dict[str, Any] | None, model: Any) -> list[str]:
     if data_generator is not None and data_generator != world_generator():
         changes.append(f"the world generator changed ({data_generator} → {world_generator()})")
     return changes
+
+
+def checkout_commit(path: str | Path = _PACKAGE) -> str | None:
+    """The git commit of the checkout `path` is in, with "+dirty" when it has uncommitted changes; None outside
+    git (an installed wheel), so a run can say which code it ran."""
+    try:
+        head = subprocess.run(["git", "-C", str(path), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(
+            ["git", "-C", str(path), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except OSError:
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")

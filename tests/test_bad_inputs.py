@@ -179,10 +179,19 @@ def cli_cases(tmp: Path, blocker: Path) -> list[tuple[list[str], str]]:
         (["bench", "planners", "--out", under], f"{blocker} is a file"),
         (["reproduce", "--out", str(blocker)], in_way),
         (["reproduce", "--out", str(tmp / "r"), "--workers", "-2"], "--workers: must be ≥ 0"),
-        (["train", "gnm", "--quick", "--data", str(tmp), "--out", str(blocker)], in_way),
-        (["train", "gnm", "--quick", "--data", str(tmp), "--out", str(tmp / "t"), "--epochs", "0"], "--epochs"),
-        (["train", "gnm", "--quick", "--data", str(tmp), "--out", str(tmp / "t"), "--batch-size", "0"], "must be ≥ 1"),
-        (["train", "gnm", "--quick", "--data", str(tmp), "--out", str(tmp / "t"), "--lr", "-1"], "--lr: must be > 0"),
+        (["train", "gnm", "--profile", "tiny", "--data", str(tmp), "--out", str(blocker)], in_way),
+        (
+            ["train", "gnm", "--profile", "tiny", "--data", str(tmp), "--out", str(tmp / "t"), "--epochs", "0"],
+            "--epochs",
+        ),
+        (
+            ["train", "gnm", "--profile", "tiny", "--data", str(tmp), "--out", str(tmp / "t"), "--batch-size", "0"],
+            "must be ≥ 1",
+        ),
+        (
+            ["train", "gnm", "--profile", "tiny", "--data", str(tmp), "--out", str(tmp / "t"), "--lr", "-1"],
+            "--lr: must be > 0",
+        ),
         (["world", "render", "--out", str(blocker)], in_way),
     ]
 

@@ -433,6 +433,6 @@ def test_a_quick_model_trains_on_imported_bags_and_table1_scores_it(bags: dict[i
     data, ckpt, table = tmp_path / "data", tmp_path / "lbpm", tmp_path / "table"
     topics = str(topics_file(tmp_path / "t.toml"))
     assert main(["data", "import-bag", *map(str, bags.values()), "--topics", topics, "--out", str(data)]) == 0
-    assert main(["train", "lbpm", "--data", str(data), "--out", str(ckpt), "--profile", "quick"]) == 0
+    assert main(["train", "lbpm", "--data", str(data), "--out", str(ckpt), "--profile", "tiny"]) == 0
     assert main(["eval", "offline", "--data", str(data), "--models", f"lbpm={ckpt}", "--out", str(table)]) == 0
     assert "| lbpm |" in (table / "table1.md").read_text(encoding="utf-8")

@@ -140,6 +140,10 @@ RULES = {
         _modules("hybridnav/data"),
         (*ABOVE_COMPONENTS, "hybridnav.models", "hybridnav.baselines", "hybridnav.planners"),
     ),
+    "pretrained": (
+        _modules("hybridnav/pretrained"),
+        (*ABOVE_COMPONENTS, "hybridnav.models", "hybridnav.baselines", "hybridnav.planners", "hybridnav.data"),
+    ),
     "train": (_modules("hybridnav/train"), ("hybridnav.cli", "hybridnav.eval", "hybridnav.nav", "hybridnav.sim")),
     "eval": (_modules("eval"), ("hybridnav.cli",)),
 }

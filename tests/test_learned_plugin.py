@@ -95,7 +95,7 @@ def test_a_plugin_declares_its_sizes_per_profile_next_to_its_class() -> None:
 
     try:
         assert PROFILES["cpu"].model_kwargs("test-profiled-model") == {"width": 32}
-        assert PROFILES["small"].model_kwargs("test-profiled-model") == {"width": 8}  # small trains quick's sizes
+        assert PROFILES["tiny"].model_kwargs("test-profiled-model") == {"width": 8}  # tiny trains quick's sizes
         assert PROFILES["paper"].model_kwargs("test-profiled-model") == {}  # the constructor's defaults
         assert PROFILES["cpu"].model_kwargs("gnm")["obs_encoding_size"] == 128  # built-ins keep their entries
         Profiled.profiles = {"cpuu": {"width": 32}}
@@ -128,7 +128,20 @@ def test_the_example_installs_trains_with_its_quick_sizes_and_is_scored(tmp_path
     assert "#### `patch-mhp`" in keys.stdout and "| `hypotheses` | integer | `4` |" in keys.stdout
     out = tmp_path / "run"
     size = ["--model-param", f"image_width={W}", "--model-param", f"image_height={H}"]
-    train = [*cli, "train", "patch-mhp", "--quick", "--epochs", "1", "--data", str(data), "--out", str(out), *size]
+    train = [
+        *cli,
+        "train",
+        "patch-mhp",
+        "--profile",
+        "tiny",
+        "--epochs",
+        "1",
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        *size,
+    ]
     run = subprocess.run(train, env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     epoch = json.loads((out / "latest.json").read_text())["checkpoint"]

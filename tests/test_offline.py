@@ -138,11 +138,25 @@ def test_known_models_give_known_figures(data_dir, tmp_path):
 def test_train_then_table_i_from_the_command_line(data_dir, tmp_path, capsys):
     runs = tmp_path / "runs"
     assert (
-        main(["train", "gnm", "--quick", "--data", str(data_dir), "--out", str(runs / "gnm"), "--device", "cpu"]) == 0
+        main(
+            [
+                "train",
+                "gnm",
+                "--profile",
+                "tiny",
+                "--data",
+                str(data_dir),
+                "--out",
+                str(runs / "gnm"),
+                "--device",
+                "cpu",
+            ]
+        )
+        == 0
     )
     first = json.loads((runs / "gnm" / "latest.json").read_text())
     assert first["epoch"] == 2
-    assert main(["train", "gnm", "--quick", "--data", str(data_dir), "--out", str(runs / "gnm")]) == 0
+    assert main(["train", "gnm", "--profile", "tiny", "--data", str(data_dir), "--out", str(runs / "gnm")]) == 0
     assert "resuming gnm" in capsys.readouterr().out  # rerun resumes (here: nothing left to do)
     oracle = _oracle_checkpoint(tmp_path / "oracle", 1.0)
     out = tmp_path / "table"
@@ -257,13 +271,13 @@ def test_lifting_model_is_built_with_the_dataset_camera(data_dir):
     from hybridnav.train.profiles import get_profile
 
     args = argparse.Namespace(data=str(data_dir), dataset=None, model="lbpm", seed=0, neighbour_run=1, model_param=None)
-    model, data = _local(args, get_profile("quick"))
+    model, data = _local(args, get_profile("tiny"))
     camera = read_trajectories(data_dir)[0].camera
     assert model.camera.fx == pytest.approx(camera.fx) and np.allclose(model.camera.cam_to_robot, camera.cam_to_robot)
     assert data.model_context == model.context_size
     _, vdata = _local(
         argparse.Namespace(data=str(data_dir), dataset=None, model="viking", seed=0, neighbour_run=1, model_param=None),
-        get_profile("quick"),
+        get_profile("tiny"),
     )
     batch = next(iter(vdata.val_batches(4)))
     assert batch["context_idx"].shape[1] == 0  # ViKiNG: same samples, no context frames
@@ -296,6 +310,6 @@ def test_neighbour_runs_cover_every_sample_once_and_share_frames(data_dir):
 
 def test_resume_refuses_another_neighbour_run(data_dir, tmp_path):
     out = tmp_path / "gnm"
-    base = ["train", "gnm", "--data", str(data_dir), "--out", str(out), "--quick", "--epochs", "1"]
+    base = ["train", "gnm", "--data", str(data_dir), "--out", str(out), "--profile", "tiny", "--epochs", "1"]
     assert main([*base, "--neighbour-run", "4"]) == 0
     assert main([*base, "--epochs", "2"]) == 2  # the saved run shuffled runs of 4: refused, one line

@@ -29,7 +29,9 @@ def test_native_bf16_agrees_with_onednn() -> None:
 
 def test_train_bf16_is_refused_before_any_data_is_read(no_bf16_units, tmp_path: Path, capsys) -> None:
     out = tmp_path / "gnm"
-    code = main(["train", "gnm", "--quick", "--bf16", "--data", str(tmp_path / "not-read"), "--out", str(out)])
+    code = main(
+        ["train", "gnm", "--profile", "tiny", "--bf16", "--data", str(tmp_path / "not-read"), "--out", str(out)]
+    )
     err = capsys.readouterr().err.strip()
     assert code == 2 and "\n" not in err and "--bf16" in err and "bf16 instructions" in err
     assert not out.exists()

@@ -85,6 +85,41 @@ def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all
     assert fused["global_model"]["checkpoint"] == str(out / "gbpm")  # trained once
 
 
+def test_extended_trains_vint_and_nomad_after_the_plan_and_adds_their_agents(tmp_path, monkeypatch):
+    """`--extended` on a finished plan: the plan's stages keep their times, ViNT and NoMaD train into OUT/vint
+    and OUT/nomad, Table I scores all five, and the closed loop gains their agents in the same store."""
+    import hybridnav.cli.reproduce as reproduce
+    import hybridnav.eval.report as report
+    import hybridnav.eval.sweep as sweep
+    from hybridnav.cli.main import main
+    from hybridnav.config import load_toml
+
+    issued: list[list[str]] = []
+    stores: list[Path] = []
+    monkeypatch.setattr(reproduce, "_run", lambda parser, argv: issued.append(argv))
+    summary = {"ran": 0, "ok": 0, "failed": 0, "skipped": 0, "total": 0, "episodes_per_min": 0, "failed_in_store": 0}
+    monkeypatch.setattr(sweep, "run_sweep", lambda experiment, store, *a: stores.append(store) or summary)
+    monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")
+    out = tmp_path / "r"
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    plan_stages = json.loads((out / "reproduce.json").read_text())["stages"]
+    issued.clear()
+    assert main(["reproduce", "--quick", "--extended", "--out", str(out)]) == 0
+    trained = [a[1] for a in issued if a[0] == "train"]
+    assert trained == ["viking", "gnm", "lbpm", "vint", "nomad", "gbpm"]  # the finished ones resume at once
+    offline = next(a for a in issued if a[:2] == ["eval", "offline"])
+    assert offline[offline.index("--out") + 1] == str(out / "table1-extended")
+    assert f"nomad={out / 'nomad'}" in offline and f"vint={out / 'vint'}" in offline
+    assert stores == [out / "closed-loop", out / "closed-loop"]  # one store: the new agents pair with the old
+    stages = json.loads((out / "reproduce.json").read_text())["stages"]
+    assert {k: stages[k]["wall_s"] for k in plan_stages} == {k: v["wall_s"] for k, v in plan_stages.items()}
+    assert {"train vint", "train nomad", "table1 (extended)", "closed loop (extended)"} <= set(stages)
+    agents = {a["name"]: a for a in load_toml(out / "reproduce-quick-extended.toml")["agents"]}
+    assert agents["NoMaD+GBPM"]["local_model"]["checkpoint"] == str(out / "nomad")
+    assert agents["NoMaD+GBPM"]["global_model"]["checkpoint"] == str(out / "gbpm")
+    assert agents["ViNT"]["goal_image"] and "LBPM+GBPM" in agents
+
+
 @pytest.mark.slow
 def test_reproduce_quick_end_to_end(tmp_path):
     out = tmp_path / "quick"

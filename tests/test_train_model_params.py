@@ -28,7 +28,10 @@ def data_dir(tmp_path_factory) -> Path:
 def trained_config(data_dir: Path, out: Path, *params: str) -> dict:
     """The constructor config a one-epoch quick GNM run with these --model-param values saved."""
     args = [a for param in params for a in ("--model-param", param)]
-    assert main(["train", "gnm", "--quick", "--epochs", "1", "--data", str(data_dir), "--out", str(out), *args]) == 0
+    assert (
+        main(["train", "gnm", "--profile", "tiny", "--epochs", "1", "--data", str(data_dir), "--out", str(out), *args])
+        == 0
+    )
     epoch = json.loads((out / "latest.json").read_text())["checkpoint"]
     return json.loads((out / epoch / "config.json").read_text())["config"]
 
@@ -47,7 +50,20 @@ def test_image_size_model_params_set_the_size_frames_are_read_at(data_dir, tmp_p
 def test_unknown_model_param_is_a_one_line_error_before_training(data_dir, tmp_path, capsys):
     out = tmp_path / "gnm"
     assert (
-        main(["train", "gnm", "--quick", "--data", str(data_dir), "--out", str(out), "--model-param", "horizonn=7"])
+        main(
+            [
+                "train",
+                "gnm",
+                "--profile",
+                "tiny",
+                "--data",
+                str(data_dir),
+                "--out",
+                str(out),
+                "--model-param",
+                "horizonn=7",
+            ]
+        )
         == 2
     )
     err = capsys.readouterr().err.strip()
@@ -57,5 +73,18 @@ def test_unknown_model_param_is_a_one_line_error_before_training(data_dir, tmp_p
 
 def test_model_param_needs_key_equals_value(data_dir, tmp_path, capsys):
     with pytest.raises(SystemExit):
-        main(["train", "gnm", "--quick", "--data", str(data_dir), "--out", str(tmp_path), "--model-param", "horizon"])
+        main(
+            [
+                "train",
+                "gnm",
+                "--profile",
+                "tiny",
+                "--data",
+                str(data_dir),
+                "--out",
+                str(tmp_path),
+                "--model-param",
+                "horizon",
+            ]
+        )
     assert "KEY=VALUE" in capsys.readouterr().err

@@ -74,7 +74,7 @@ def test_training_never_reads_the_test_split_and_table_i_does(tmp_path: Path, mo
         return original(self, indices)
 
     monkeypatch.setattr(SampleIndex, "batch", spy)
-    args = ["--data", str(data), "--quick", "--device", "cpu", "--model-param", "image_width=32"]
+    args = ["--data", str(data), "--profile", "tiny", "--device", "cpu", "--model-param", "image_width=32"]
     assert main(["train", "gnm", *args, "--model-param", "image_height=24", "--out", str(tmp_path / "gnm")]) == 0
     during_training = set().union(*read)
     assert during_training and during_training.isdisjoint(test_names)  # train and validation only

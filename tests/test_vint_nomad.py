@@ -321,7 +321,7 @@ def test_tiny_nomad_learns_denoising_and_distance_on_held_out_drives() -> None:
 
 
 def test_train_cli_and_table1_carry_vint_and_nomad(tmp_path) -> None:
-    """`hybridnav train vint|nomad --quick` writes a checkpoint Table I scores, in rows after LBPM's, with no
+    """`hybridnav train vint|nomad --profile tiny` writes a checkpoint Table I scores, in rows after LBPM's, with no
     paper figures beside them (Dual-BEV Nav does not report these models)."""
     from hybridnav.cli.main import main
     from hybridnav.data.recon import write_recon
@@ -336,7 +336,10 @@ def test_train_cli_and_table1_carry_vint_and_nomad(tmp_path) -> None:
     size = ["--model-param", f"image_width={W}", "--model-param", f"image_height={H}"]
     for name in ("nomad", "vint"):
         out = tmp_path / name
-        assert main(["train", name, "--quick", "--epochs", "1", "--data", str(data), "--out", str(out), *size]) == 0
+        assert (
+            main(["train", name, "--profile", "tiny", "--epochs", "1", "--data", str(data), "--out", str(out), *size])
+            == 0
+        )
     models = [f"nomad={tmp_path / 'nomad'}", f"vint={tmp_path / 'vint'}"]
     assert main(["eval", "offline", "--data", str(data), "--models", *models, "--out", str(tmp_path / "t1")]) == 0
     rows = [line for line in (tmp_path / "t1" / "table1.md").read_text().splitlines() if line.startswith("| ")]

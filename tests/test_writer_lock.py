@@ -44,7 +44,7 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path: Path, holder, ca
     if command == "eval run":
         argv = ["eval", "run", str(experiment(tmp_path)), "--out", str(folder), "--workers", "0"]
     else:
-        argv = ["train", "gnm", "--quick", "--data", str(tmp_path / "no-data"), "--out", str(folder)]
+        argv = ["train", "gnm", "--profile", "tiny", "--data", str(tmp_path / "no-data"), "--out", str(folder)]
     before = files_under(tmp_path)
     start = time.perf_counter()
     code, text = run_cli(argv, capsys)

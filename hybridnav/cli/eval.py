@@ -20,7 +20,7 @@ def run_offline(args: argparse.Namespace) -> int:
     from hybridnav.eval.offline import run_offline as score
 
     check_output_dir(args.out)
-    score(args.data, parse_models(args.models), args.out, args.dataset, args.device, args.seed)
+    score(args.data, parse_models(args.models), args.out, args.dataset, args.device, args.seed, args.every_recording)
     out = Path(args.out)
     print((out / "table1.md").read_text(encoding="utf-8"))
     print(f"wrote {out / 'table1.md'}, {out / 'table1.csv'} and {out / 'table1.json'}")
@@ -129,6 +129,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     o.add_argument("--device", default="auto", help="auto (CUDA when available), cpu or cuda")
     o.add_argument("--seed", type=int, default=0, help="seed of the test samples and far/close pairs (default 0)")
+    o.add_argument(
+        "--every-recording",
+        action="store_true",
+        help="score every recording of --data, not its split's test side: for data no model trained on",
+    )
     o.set_defaults(func=run_offline)
 
     r = verbs.add_parser("run", help="closed-loop sweep: agents × scenarios × seeds into a resumable store")

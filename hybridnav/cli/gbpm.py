@@ -50,10 +50,11 @@ def load_overhead(path: Path, resolution: float | None, x_min: float | None, y_m
 def run_predict(args: argparse.Namespace) -> int:
     from hybridnav.data.raster_io import write_raster_png
     from hybridnav.models.gbpm import GBPMGlobalModel
+    from hybridnav.pretrained import is_pretrained
 
     check_output_dir(args.out)
     overhead = load_overhead(Path(args.map), args.resolution, args.x_min, args.y_max)
-    if not Path(args.checkpoint).exists():
+    if not is_pretrained(args.checkpoint) and not Path(args.checkpoint).exists():
         raise HybridnavError(
             f"--checkpoint {args.checkpoint}: no such directory; train one with "
             f"`hybridnav train gbpm --data DIR --out {args.checkpoint}` or pass --checkpoint DIR"

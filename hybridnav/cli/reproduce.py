@@ -22,8 +22,13 @@ from hybridnav.config import dump_toml, load_toml
 from hybridnav.data.files import atomic_write
 from hybridnav.errors import HybridnavError
 from hybridnav.outputs import check_output_dir
+from hybridnav.pretrained import PREFIX, manifest
+from hybridnav.source_identity import checkout_commit
 
 LOCAL_MODELS = ("viking", "gnm", "lbpm")
+# `--extended`: the newer baselines, trained and scored the same way, with their agents in the closed loop.
+EXTENDED_MODELS = ("vint", "nomad")
+EXTENDED_AGENTS = "reproduce-extended-agents.toml"
 
 
 @dataclass(frozen=True)
@@ -34,9 +39,12 @@ class Plan:
     steps: int
     trajectories_per_world: int
     world_size_m: float
-    train_profile: str  # in hybridnav/train/profiles.py
+    train_profile: str | None  # in hybridnav/train/profiles.py; None: no training, the shipped weights
     experiment: str  # file in eval/configs
     explore_params: tuple[tuple[str, float], ...] = ()  # exploration-driver settings of `data generate`
+    # "[section] key" settings over the experiment file's, and the agents kept (all when empty)
+    closed_loop: tuple[tuple[str, str, Any], ...] = ()
+    agents: tuple[str, ...] = ()
 
 
 PLANS = {
@@ -47,7 +55,7 @@ PLANS = {
         steps=120,
         trajectories_per_world=3,
         world_size_m=60,
-        train_profile="small",
+        train_profile="quick",
         experiment="reproduce-quick.toml",
     ),
     # Under an hour on 2 CPU cores, with models that learn: 12 worlds × 4 recordings × 300 frames
@@ -70,6 +78,33 @@ PLANS = {
     "paper": Plan(
         worlds=20, steps=600, trajectories_per_world=5, world_size_m=200, train_profile="paper", experiment="paper.toml"
     ),
+    # No training: the checkpoints shipped in hybridnav/pretrained (the cpu plan's) on recordings and worlds
+    # no training run used, beside the classical rows, in under 10 minutes on 2 CPU cores. The data's world
+    # seeds come from --seed + 1 and are checked against the shipped models' training worlds; the closed loop
+    # runs the cpu plan's agents in 5 other worlds (910000+).
+    "pretrained": Plan(
+        worlds=2,
+        steps=300,
+        trajectories_per_world=3,
+        world_size_m=120,
+        train_profile=None,
+        experiment="reproduce-cpu.toml",
+        explore_params=(("goal_min", 2.0), ("goal_max", 6.0)),
+        closed_loop=(
+            ("experiment", "name", "reproduce-pretrained"),
+            ("experiment", "seeds", 12),
+            ("world", "world_seed", 910000),
+        ),
+        agents=(
+            "ceiling: oracle map + A* + DWA",
+            "DWA alone",
+            "GBPM + A* + DWA",
+            "LBPM+GBPM",
+            "GNM",
+            "ViKiNG",
+            "NoMaD+GBPM",
+        ),
+    ),
 }
 
 
@@ -86,24 +121,63 @@ def model_dir(out: Path, model: str, seed: int, first_seed: int) -> Path:
     return out / (model if seed == first_seed else f"{model}-seed{seed}")
 
 
-def experiment_with_checkpoints(name: str, out: Path, terrain: str, seeds: list[int] | None = None) -> dict[str, Any]:
+def experiment_with_checkpoints(
+    name: str,
+    out: Path,
+    terrain: str,
+    seeds: list[int] | None = None,
+    extended: bool = False,
+    plan: Plan | None = None,
+) -> dict[str, Any]:
     """The plan's experiment with every learned model pointed at the checkpoint trained under `out`, on the
     terrain the data was recorded on. With several training seeds a local model gets their checkpoints as a
-    pool (episode j runs seed j mod N), so the closed loop's intervals cover retraining too."""
+    pool (episode j runs seed j mod N), so the closed loop's intervals cover retraining too. `extended` adds
+    the agents of EXTENDED_AGENTS. A plan without training points them at the shipped `pretrained:<model>`
+    instead, and its `closed_loop` settings and `agents` apply."""
     seeds = seeds or [0]
-    doc = load_toml(files("hybridnav.eval") / "configs" / name)
+    configs = files("hybridnav.eval") / "configs"
+    doc = load_toml(configs / name)
+    if extended:
+        doc["agents"] = [*doc["agents"], *load_toml(configs / EXTENDED_AGENTS)["agents"]]
     doc.setdefault("world", {})["terrain"] = terrain
+    shipped = plan is not None and plan.train_profile is None
+    if plan is not None:
+        for section, key, value in plan.closed_loop:
+            doc.setdefault(section, {})[key] = value
+        if plan.agents:
+            doc["agents"] = [a for a in doc["agents"] if a["name"] in plan.agents]
+    local_models = (*LOCAL_MODELS, *EXTENDED_MODELS)
     for agent in doc["agents"]:
         for key in ("local_model", "global_model"):
             table = agent.get(key)
             if isinstance(table, str):
                 table = {"name": table}
-            if not isinstance(table, dict) or table.get("name") not in (*LOCAL_MODELS, "gbpm"):
+            if not isinstance(table, dict) or table.get("name") not in (*local_models, "gbpm"):
                 continue
             model = table["name"]
-            dirs = [str(model_dir(out, model, s, seeds[0])) for s in (seeds if model in LOCAL_MODELS else seeds[:1])]
+            if shipped:
+                dirs = [f"{PREFIX}{model}"]
+            else:
+                dirs = [
+                    str(model_dir(out, model, s, seeds[0])) for s in (seeds if model in local_models else seeds[:1])
+                ]
             agent[key] = {**table, "checkpoint": dirs[0] if len(dirs) == 1 else dirs}
     return doc
+
+
+def held_out_seed(seed: int, worlds: int) -> int:
+    """The data seed of a plan without training: --seed + 1, refused if its worlds are any the shipped models
+    trained, validated or were tested on (manifest.json's world seeds), so Table I is on unseen worlds."""
+    from hybridnav.data.generate import world_seed
+
+    used = {w for e in manifest()["checkpoints"].values() for side in e["data"]["world_seeds"].values() for w in side}
+    mine = {world_seed(seed + 1, i) for i in range(worlds)}
+    if mine & used:
+        raise HybridnavError(
+            f"--seed {seed}: the plan's worlds ({min(mine)}–{max(mine)}) include ones the shipped models were trained "
+            f"or chosen on; pick another --seed"
+        )
+    return seed + 1
 
 
 class StageLog:
@@ -118,6 +192,7 @@ class StageLog:
             "seed": seed,
             "terrain": terrain,
             "plan_sizes": asdict(plan),
+            "commit": checkout_commit(),
             "stages": previous.get("stages", {}) if same else {},
         }
 
@@ -141,6 +216,52 @@ class StageLog:
         self.path.write_text(json.dumps(self.doc, indent=2), encoding="utf-8")
 
 
+def _generate(data: Path, plan: Plan, seed: int, terrain: str) -> list[str]:
+    return [
+        "data",
+        "generate",
+        "--out",
+        str(data),
+        "--worlds",
+        str(plan.worlds),
+        "--steps",
+        str(plan.steps),
+        "--seed",
+        str(seed),
+        "--trajectories-per-world",
+        str(plan.trajectories_per_world),
+        "--world-param",
+        f"size_m={plan.world_size_m}",
+        "--world-param",
+        f'terrain="{terrain}"',
+        *[a for key, value in plan.explore_params for a in ("--explore-param", f"{key}={value}")],
+    ]
+
+
+def _train_all(args: argparse.Namespace, plan: Plan, out: Path, log: StageLog, models: tuple[str, ...]) -> None:
+    """Every local model once per training seed, GBPM once: Table I scores local models, and the global map
+    is not the comparison."""
+    seeds = [args.seed + k for k in range(args.train_seeds)]
+    for seed in seeds:
+        for model in (*models, "gbpm") if seed == args.seed else models:
+            train = [
+                "train",
+                model,
+                "--data",
+                str(out / "data"),
+                "--out",
+                str(model_dir(out, model, seed, args.seed)),
+                "--seed",
+                str(seed),
+                "--device",
+                args.device,
+                "--profile",
+                str(plan.train_profile),
+            ]
+            stage = f"train {model}" + ("" if seed == args.seed else f" seed {seed}")
+            log.run(stage, lambda train=train: _run(args.parser, train))
+
+
 def run(args: argparse.Namespace) -> int:
     from hybridnav.cli.eval import failed_line, sweep_line
     from hybridnav.eval.experiment import parse_experiment
@@ -151,87 +272,63 @@ def run(args: argparse.Namespace) -> int:
         raise HybridnavError(f"--quick and --plan {args.plan} disagree; give one of them")
     plan_name = "quick" if args.quick else args.plan or "paper"
     plan = PLANS[plan_name]
+    shipped = plan.train_profile is None
+    if shipped and args.train_seeds != 1:
+        raise HybridnavError(f"--plan {plan_name} trains nothing; drop --train-seeds")
+    if shipped and not manifest()["checkpoints"]:
+        raise HybridnavError(
+            f"--plan {plan_name}: this install ships no checkpoints (hybridnav/pretrained/manifest.json); "
+            "`hybridnav pretrained export --run DIR` makes them from a cpu-plan run"
+        )
+    if shipped:  # the newer baselines whenever they are shipped; their rows need no training here
+        args.extended = all(m in manifest()["checkpoints"] for m in EXTENDED_MODELS)
     out = check_output_dir(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    data_seed = held_out_seed(args.seed, plan.worlds) if shipped else args.seed
     log = StageLog(out, plan_name, plan, args.seed, args.terrain)
-    label = out / plan.experiment
+    label = out / (plan.experiment.replace(".toml", "-extended.toml") if args.extended else plan.experiment)
+    if shipped:
+        label = out / f"reproduce-{plan_name}.toml"
     seeds = [args.seed + k for k in range(args.train_seeds)]
-    doc = experiment_with_checkpoints(plan.experiment, out, args.terrain, seeds)
+    doc = experiment_with_checkpoints(plan.experiment, out, args.terrain, seeds, args.extended, plan)
+    local_models = (*LOCAL_MODELS, *EXTENDED_MODELS) if args.extended else LOCAL_MODELS
+    extra = " (extended)" if args.extended and not shipped else ""  # timed apart: the plan's own time stays known
+    table_dir = out / ("table1-extended" if extra else "table1")
     experiment = parse_experiment(doc, label)
     # The file actually run, checkpoints filled in, so `hybridnav eval run` on it redoes the closed loop.
     atomic_write(label, lambda tmp: tmp.write_text(dump_toml(doc), encoding="utf-8"))
     data = out / "data"
-    generate = [
-        "data",
-        "generate",
-        "--out",
-        str(data),
-        "--worlds",
-        str(plan.worlds),
-        "--steps",
-        str(plan.steps),
-        "--seed",
-        str(args.seed),
-        "--trajectories-per-world",
-        str(plan.trajectories_per_world),
-        "--world-param",
-        f"size_m={plan.world_size_m}",
-        "--world-param",
-        f'terrain="{args.terrain}"',
-        *[a for key, value in plan.explore_params for a in ("--explore-param", f"{key}={value}")],
-    ]
-    log.run("data", lambda: _run(args.parser, generate))
-    for seed in seeds:  # GBPM only once: Table I scores local models, and the global map is not the comparison
-        for model in (*LOCAL_MODELS, "gbpm") if seed == args.seed else LOCAL_MODELS:
-            train = [
-                "train",
-                model,
-                "--data",
-                str(data),
-                "--out",
-                str(model_dir(out, model, seed, args.seed)),
-                "--seed",
-                str(seed),
-                "--device",
-                args.device,
-                "--profile",
-                plan.train_profile,
-            ]
-            stage = f"train {model}" + ("" if seed == args.seed else f" seed {seed}")
-            log.run(stage, lambda train=train: _run(args.parser, train))
-    table1 = "table1" if len(seeds) == 1 else f"table1 ({len(seeds)} training seeds)"
+    log.run("data", lambda: _run(args.parser, _generate(data, plan, data_seed, args.terrain)))
+    if not shipped:
+        _train_all(args, plan, out, log, local_models)
+    table1 = ("table1" if len(seeds) == 1 else f"table1 ({len(seeds)} training seeds)") + extra
     if log.done(table1):
-        print(f"\nTable I: kept from an earlier run ({out / 'table1' / 'table1.md'})", flush=True)
+        print(f"\nTable I: kept from an earlier run ({table_dir / 'table1.md'})", flush=True)
     else:
+        checkpoints = (
+            [f"{m}={PREFIX}{m}" for m in local_models]
+            if shipped
+            else [f"{m}={model_dir(out, m, seed, args.seed)}" for m in local_models for seed in seeds]
+        )
         offline = [
-            "eval",
-            "offline",
-            "--data",
-            str(data),
-            "--out",
-            str(out / "table1"),
-            "--seed",
-            str(args.seed),
-            "--device",
-            args.device,
-            "--models",
-            *[f"{m}={model_dir(out, m, seed, args.seed)}" for m in LOCAL_MODELS for seed in seeds],
+            *("eval", "offline", "--data", str(data), "--out", str(table_dir), "--seed", str(args.seed)),
+            *("--device", args.device, *(["--every-recording"] if shipped else []), "--models", *checkpoints),
         ]
         log.run(table1, lambda: _run(args.parser, offline))
     print(f"\n$ hybridnav eval run {label} --out {out / 'closed-loop'} --workers {args.workers}", flush=True)
     summary = log.run(
-        "closed loop", lambda: run_sweep(experiment, out / "closed-loop", args.executor, args.workers, args.record)
+        "closed loop" + extra,
+        lambda: run_sweep(experiment, out / "closed-loop", args.executor, args.workers, args.record),
     )
     print(sweep_line(summary))
-    report = log.run("report", lambda: write_report(out / "closed-loop", out / "report"))
+    report = log.run("report" + extra, lambda: write_report(out / "closed-loop", out / "report"))
     log.save(
-        table1=str(out / "table1" / "table1.md"),
+        table1=str(table_dir / "table1.md"),
         report=str(report),
         closed_loop={k: v for k, v in summary.items() if k != "failures"},
     )
     print(
-        f"\nTable I: {out / 'table1' / 'table1.md'}\nTables II and III, ablations, plots: {report}\n"
-        f"stage times: {log.path}"
+        f"\nTable I: {table_dir / 'table1.md'}\nTables II and III, ablations, plots: {report}\nstage times: {log.path}"
     )
     failed = failed_line(summary, f"`hybridnav eval run {label} --out {out / 'closed-loop'} --retry-failed`")
     if failed:  # the tables are written, but a crashed episode is not a result
@@ -247,10 +344,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--plan",
         choices=sorted(PLANS),
         default=None,
-        help="quick: minutes, checks every stage runs; cpu: under an hour on 2 CPU cores, models "
-        "that learn; paper: the paper's settings, for a GPU (default)",
+        help="pretrained: minutes, no training, the shipped weights on unseen worlds; quick: minutes, checks every "
+        "stage runs; cpu: under an hour on 2 CPU cores, models that learn; paper: the paper's settings, for a GPU "
+        "(default)",
     )
     p.add_argument("--quick", action="store_true", help="same as --plan quick")
+    p.add_argument(
+        "--extended",
+        action="store_true",
+        help="also train ViNT and NoMaD and add their agents to the closed loop (outside the cpu plan's hour; "
+        "on an existing OUT it reuses every finished stage)",
+    )
     p.add_argument(
         "--seed", type=int, default=0, help="seed of the data, the split's samples and the first training run"
     )

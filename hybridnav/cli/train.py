@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="CI-sized profile: tiny widths, few samples, 2 epochs (same as --profile quick)",
+        help="the profile `reproduce --quick` trains with: narrow widths, 512 samples, 4 epochs (= --profile quick)",
     )
     p.add_argument(
         "--profile",

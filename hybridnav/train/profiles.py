@@ -1,4 +1,4 @@
-"""Training profiles in one place: the paper's settings, and a CI-sized one.
+"""Training profiles in one place: the paper's settings, the cpu plan's, the quick check's and a test-sized one.
 
 A profile fixes the optimiser settings, how many samples are used, and the model constructor
 kwargs per model name. Command-line flags override the optimiser settings; the model kwargs are
@@ -44,8 +44,8 @@ class Profile:
         return int(self.model_epochs.get(model, self.epochs))
 
 
-# A profile a plugin need not declare, and the one it gets instead: the built-ins' `small` trains quick's widths.
-PROFILE_FALLBACK = {"small": "quick"}
+# A profile a plugin need not declare, and the one it gets instead: the built-ins' `tiny` trains quick's widths.
+PROFILE_FALLBACK = {"tiny": "quick"}
 
 
 def plugin_sizes(model: str, profile: str) -> dict[str, Any]:
@@ -77,9 +77,9 @@ def plugin_sizes(model: str, profile: str) -> dict[str, Any]:
 PROFILES: dict[str, Profile] = {
     # Dual-BEV Nav, Sec. IV: Adam, lr 5e-4, batch 32, 30 epochs; published model sizes.
     "paper": Profile("paper", epochs=30, batch_size=32, lr=5e-4, max_train_samples=None, max_val_samples=None),
-    # Minutes on a 2-core CPU: narrow encoders, a few dozen samples, 2 epochs. Not for reported tables.
-    "quick": Profile(
-        "quick",
+    # Seconds on a 2-core CPU, for tests: narrow encoders, a few dozen samples, 2 epochs. Not for tables.
+    "tiny": Profile(
+        "tiny",
         epochs=2,
         batch_size=8,
         lr=5e-4,
@@ -125,17 +125,17 @@ PROFILES: dict[str, Profile] = {
         data={"gbpm": {"tile": 64, "tiles_per_epoch": 32}},
     ),
 }
-# `hybridnav reproduce --quick`: the quick profile's narrow models trained long enough to beat chance in
-# Table I (a few minutes per model on 2 CPU cores). lr 1e-3, not the paper's 5e-4: 4 epochs are too few
-# for the smaller step. Still not for reported tables.
-PROFILES["small"] = Profile(
-    "small",
+# `hybridnav reproduce --quick` and `hybridnav train --quick`: the tiny profile's narrow models trained long
+# enough to beat chance in Table I (a few minutes per model on 2 CPU cores). lr 1e-3, not the paper's 5e-4:
+# 4 epochs are too few for the smaller step. Still not for reported tables.
+PROFILES["quick"] = Profile(
+    "quick",
     epochs=4,
     batch_size=16,
     lr=1e-3,
     max_train_samples=512,
     max_val_samples=128,
-    models=PROFILES["quick"].models,
+    models=PROFILES["tiny"].models,
     data={"gbpm": {"tile": 64, "tiles_per_epoch": 128}},
 )
 

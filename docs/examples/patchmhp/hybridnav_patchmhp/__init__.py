@@ -26,7 +26,7 @@ from hybridnav.types import Candidates, DecisionInput
 class PatchMHP(nn.Module, LearnedLocalModel):
     context_size = 0  # past frames the stack and the trainer hand us: none, only the current view
     # Per-profile constructor kwargs (hybridnav train --profile NAME), next to the class as the built-ins'
-    # are in hybridnav/train/profiles.py; `small` falls back to `quick`, a profile not named gets the defaults.
+    # are in hybridnav/train/profiles.py; `tiny` falls back to `quick`, a profile not named gets the defaults.
     profiles = {"quick": {"width": 16}, "cpu": {"width": 32}}
 
     def __init__(

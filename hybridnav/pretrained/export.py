@@ -1,0 +1,143 @@
+"""A finished `reproduce --plan cpu` run's chosen checkpoints → the shipped set and its manifest.
+
+The manifest is what a user reads before trusting a shipped row: per checkpoint the model and config, the
+sha256 of the shipped weights, the plan, run and epoch it came from with the validation score that chose it,
+the terrain, data recipe and training world seeds, the commit, and its validation and Table I figures. The
+world seeds let `reproduce --plan pretrained` prove that its own worlds are ones no training saw.
+
+fp16 storage halves the set. It changes the weights by at most one fp16 rounding, and docs/pretrained.md
+records Table I from the stored weights beside the run's own, which is what decides whether it is kept.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from hybridnav.checkpoint import CONFIG, TRAINER, WEIGHTS, file_sha256, read_config, resolve, trainer_info
+from hybridnav.errors import HybridnavError
+from hybridnav.pretrained import FORMAT, MANIFEST, PREFIX
+from hybridnav.source_identity import checkout_commit
+
+SHIPPED = ("lbpm", "gnm", "viking", "vint", "nomad", "gbpm")  # what a cpu plan (--extended) trains
+RETRAIN = "hybridnav reproduce --plan cpu --extended --out runs/cpu && hybridnav pretrained export --run runs/cpu"
+_TRAINER_KEYS = ("epoch", "epochs", "seed", "selection", "settings")  # what provenance reads; not the optimiser
+_WORLD = re.compile(r"world(\d+)_traj")
+
+
+def _json(path: Path, what: str) -> dict[str, Any]:
+    if not path.is_file():
+        raise HybridnavError(f"{path}: missing; {what}")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise HybridnavError(f"{path}: not valid JSON ({exc}); {what}") from exc
+
+
+def _commit(run: Path, log: dict[str, Any]) -> str | None:
+    """The run's commit: reproduce.json's, else the checkout the run folder sits in (None outside git)."""
+    return str(log["commit"]) if log.get("commit") else checkout_commit(run)
+
+
+def _table1_rows(run: Path) -> dict[str, Any]:
+    """Table I rows (eval offline's table1.json) by registry name, from the extended table when there is one."""
+    for folder in ("table1-extended", "table1"):
+        path = run / folder / "table1.json"
+        if path.is_file():
+            rows = _json(path, "rerun the plan's Table I stage").get("rows", {})
+            return {row["registry_name"]: row for row in rows.values()}
+    return {}
+
+
+def _figures(row: dict[str, Any] | None) -> dict[str, Any] | None:
+    """Table I's figures of one row: percent as [value, low, high], and the counts behind them."""
+    if row is None:
+        return None
+    keys = ("far_close", "le3", "le2", "le1", "n_pairs", "n_samples", "mean_abs_error")
+    return {k: row[k] for k in keys if k in row}
+
+
+def _world_seeds(names: list[str]) -> list[int]:
+    return sorted({int(m.group(1)) for n in names if (m := _WORLD.search(n))})
+
+
+def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
+    """Write `ckpt` as a shipped checkpoint directory `dest`: its weights (fp16 on request), config.json
+    with the new hash and the retrain command, and the trainer facts provenance reads. Returns config.json."""
+    meta = read_config(ckpt)
+    state = load_file(str(ckpt / WEIGHTS))
+    if fp16:
+        state = {k: v.to(torch.float16) if v.is_floating_point() else v for k, v in state.items()}
+    tmp = dest.with_name(f".{dest.name}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    save_file(state, str(tmp / WEIGHTS))
+    meta = {**meta, "weights_sha256": file_sha256(tmp / WEIGHTS), "retrain": RETRAIN}
+    meta["weights_dtype"] = "float16" if fp16 else "float32"
+    (tmp / CONFIG).write_text(json.dumps(meta, indent=2, sort_keys=True), encoding="utf-8")
+    trainer = {k: v for k, v in trainer_info(ckpt).items() if k in _TRAINER_KEYS}
+    (tmp / TRAINER).write_text(json.dumps(trainer, indent=2, sort_keys=True), encoding="utf-8")
+    shutil.rmtree(dest, ignore_errors=True)
+    os.replace(tmp, dest)
+    return meta
+
+
+def export(run: Path, dest: Path, fp16: bool) -> dict[str, Any]:
+    """Replace the shipped set in `dest` with `run`'s chosen checkpoints; returns the manifest written."""
+    log = _json(run / "reproduce.json", f"{run} is not a finished `hybridnav reproduce` run")
+    if log.get("plan") != "cpu":
+        raise HybridnavError(
+            f"{run / 'reproduce.json'}: key 'plan' is {log.get('plan')!r}; the shipped set comes from the cpu plan "
+            f"(`{RETRAIN}`)"
+        )
+    data = _json(run / "data" / "manifest.json", "the run's data folder is incomplete")
+    split = _json(run / "data" / "split.json", "train a model on the run's data first")
+    table1 = _table1_rows(run)
+    found = [m for m in SHIPPED if (run / m).is_dir()]
+    if not found:
+        raise HybridnavError(f"{run}: no trained model folder ({', '.join(SHIPPED)}); run the plan to its end")
+    recipe = {k: data[k] for k in ("seed", "steps", "world", "world_params", "trajectories_per_world") if k in data}
+    recipe.update({k: data[k] for k in ("explore_params", "world_generator") if k in data})
+    source = {"plan": "cpu", "run": str(run), "commit": _commit(run, log), "terrain": log.get("terrain")}
+    worlds = {side: _world_seeds(split.get(side, [])) for side in ("train", "val", "test")}
+    entries = {}
+    dest.mkdir(parents=True, exist_ok=True)
+    for model in found:
+        ckpt = resolve(run / model)
+        trainer = trainer_info(ckpt)  # before the copy, which keeps only what provenance reads
+        meta = copy_checkpoint(ckpt, dest / model, fp16)
+        chosen = next((h for h in trainer.get("history", []) if h.get("epoch") == trainer.get("epoch")), {})
+        entries[model] = {
+            "reference": f"{PREFIX}{model}",
+            "kind": meta["kind"],
+            "model": meta["name"],
+            "config": meta["config"],
+            "sha256": meta["weights_sha256"],
+            "weights_dtype": meta["weights_dtype"],
+            "bytes": (dest / model / WEIGHTS).stat().st_size,
+            "source": {
+                **source,
+                "checkpoint": str(ckpt),
+                "source_sha256": read_config(ckpt)["weights_sha256"],
+                "epoch": trainer.get("epoch"),
+                "epochs": trainer.get("epochs"),
+                "training_seed": trainer.get("seed"),
+                "selection": trainer.get("selection"),
+            },
+            "trained_with": meta.get("trained_with"),
+            "data": {"recipe": recipe, "world_seeds": worlds},
+            "figures": {
+                "validation": {k: v for k, v in chosen.items() if k.startswith("val_")},
+                "table1": _figures(table1.get(meta["name"])) if meta["kind"] == "local_model" else None,
+            },
+        }
+    doc = {"format": FORMAT, "retrain": RETRAIN, "checkpoints": entries}
+    (dest / MANIFEST).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return doc
