@@ -1,4 +1,4 @@
-"""LBPM deployment step (context 5 + current + goal, K = 8) against GNM's step, same process.
+"""LBPM deployment step (context 5 + current + goal, K = 8) against GNM's, ViNT's and NoMaD's, same process.
 
 LBPM figures, each in the runtime the navigation stack picks by default (`local_runtime = "auto"`, which is
 onnxruntime for LBPM on a CPU) and in eager torch:
@@ -8,7 +8,9 @@ onnxruntime for LBPM on a CPU) and in eager torch:
   context frame leaves, the goal stays), frames keyed by their timestamp ids;
 - cached, pixel digest: the same, but without ids, so frames are keyed by hashing their pixels.
 GNM (hybridnav.baselines.gnm:GNM) is timed on the same frames in eager torch (`GNM step`, the yardstick the
-ratios use) and in the runtime the stack picks for it. The yardstick and the cached LBPM step are timed
+ratios use) and in the runtime the stack picks for it. ViNT and NoMaD are timed cold (their token cache
+emptied) and cached, in the runtime the stack picks, on frames of their own sizes; NoMaD's K diffusion
+samples go through each of its 10 denoising iterations as one batch. The yardstick and the cached LBPM step are timed
 step by step in turn, so a busy spell on a shared CPU lands on both; the median of the per-step ratios is
 printed too.
 
@@ -36,6 +38,8 @@ import numpy as np
 import torch
 
 from hybridnav.baselines.gnm import GNM
+from hybridnav.baselines.nomad import NoMaD
+from hybridnav.baselines.vint import ViNT, clear_tokens
 from hybridnav.checkpoint import load_model
 from hybridnav.models.lbpm import LBPM
 from hybridnav.nav.config import StackConfig
@@ -77,6 +81,37 @@ def largest_gaps(reference: list, other: list) -> tuple[float, float]:
     return end, max(float(np.abs(a.distance - b.distance).max()) for a, b in zip(reference, other))
 
 
+def token_model_rows(name: str, model: torch.nn.Module, steps: int, k: int) -> list[tuple[str, float]]:
+    """ViNT's or NoMaD's decision step, cold (token cache emptied) and cached (one new frame per step, ids), in
+    the runtime the stack picks for it, on frames of its own size. NoMaD's K samples are denoised in one batch
+    per iteration, with a goal image and goal-masked (exploring)."""
+    model.set_runtime(decision_runtime(StackConfig(), model))
+    p = model.context_size
+    stream = torch.rand(p + 1 + steps + 8, 3, model.image_height, model.image_width)
+    goal = torch.rand(3, model.image_height, model.image_width)
+    candidates = k if isinstance(model, NoMaD) else 1
+
+    def step(i: int, with_goal: bool = True) -> object:
+        ids = list(range(i, i + p + 1))
+        decision = DecisionInput(
+            current=stream[i + p], context=stream[i : i + p], goal=goal if with_goal else None, frame_ids=ids
+        )
+        return model.propose(decision, candidates)
+
+    def cold(i: int) -> object:
+        clear_tokens(model)
+        return step(i)
+
+    what = f"{candidates} candidate{'s' * (candidates > 1)}, {model.runtime}"
+    rows = [(f"{name} cold ({p + 1} frames, {what})", median_ms(cold, steps))]
+    clear_tokens(model)
+    rows.append((f"{name} cached (1 new frame, ids, {what})", median_ms(step, steps)))
+    if isinstance(model, NoMaD):
+        clear_tokens(model)
+        rows.append((f"{name} cached, goal masked (exploring, {what})", median_ms(lambda i: step(i, False), steps)))
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=30)
@@ -88,6 +123,8 @@ def main() -> None:
         "model at random init (whose features are too small for the runtimes' gaps to show)",
     )
     parser.add_argument("--gnm-checkpoint", help="a GNM checkpoint directory to time instead of the default size")
+    parser.add_argument("--vint-checkpoint", help="a ViNT checkpoint directory to time instead of the default size")
+    parser.add_argument("--nomad-checkpoint", help="a NoMaD checkpoint directory to time instead of the default size")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(
@@ -168,6 +205,8 @@ def main() -> None:
     gnm.set_runtime(decision_runtime(StackConfig(), gnm))
     if gnm.runtime != "torch":
         rows.append((f"GNM step, {gnm.runtime} (as the stack runs it)", median_ms(gnm_step, args.steps)))
+    for name, path, factory in (("ViNT", args.vint_checkpoint, ViNT), ("NoMaD", args.nomad_checkpoint, NoMaD)):
+        rows += token_model_rows(name, (load_model(path) if path else factory()).eval(), args.steps, k)
     ref = rows[0][1]
     size = f"{args.checkpoint}, trained" if args.checkpoint else "default size, random init"
     print(
@@ -177,7 +216,7 @@ def main() -> None:
         f"{runtime} (export took {export_s:.1f} s)"
     )
     for name, ms in rows:
-        print(f"  {name:50s} {ms:8.2f} ms   {ref / ms:5.2f}x faster than LBPM cold")
+        print(f"  {name:66s} {ms:8.2f} ms   {ref / ms:5.2f}x faster than LBPM cold")
     for name, other in ((runtime, deployed), ("bf16", low)):
         end, distance = largest_gaps(reference, other)
         print(
