@@ -36,7 +36,8 @@ class AgentSpec:
     """Unique label of the agent in the store and the reports."""
     local_model: ComponentSpec
     """Local planner: a registry name or a table of its parameters; `checkpoint = "DIR"` there loads trained
-    weights instead, and must hold this model. `checkpoint = ["DIR0", "DIR1", …]` pools several training
+    weights instead, and must hold this model; `checkpoint = "pretrained:lbpm"` names the weights shipped with
+    hybridnav (docs/pretrained.md). `checkpoint = ["DIR0", "DIR1", …]` pools several training
     seeds' checkpoints: the experiment's j-th seed runs DIR(j mod N), so the agent's intervals cover
     retraining too, and the report names each checkpoint with its number of episodes."""
     selector: ComponentSpec
