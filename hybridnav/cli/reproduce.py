@@ -181,7 +181,7 @@ def held_out_seed(seed: int, worlds: int) -> int:
 
 
 class StageLog:
-    """reproduce.json: the plan, and each stage's wall time, saved after every stage."""
+    """reproduce.json: the plan, and each stage's wall time and commit, saved after every stage."""
 
     def __init__(self, out: Path, plan_name: str, plan: Plan, seed: int, terrain: str) -> None:
         self.path = out / "reproduce.json"
@@ -192,7 +192,6 @@ class StageLog:
             "seed": seed,
             "terrain": terrain,
             "plan_sizes": asdict(plan),
-            "commit": checkout_commit(),
             "stages": previous.get("stages", {}) if same else {},
         }
 
@@ -203,6 +202,7 @@ class StageLog:
         entry["wall_s"] = round(entry["wall_s"] + time.perf_counter() - start, 1)
         entry["runs"] += 1
         entry["done"] = True
+        entry["commit"] = checkout_commit()  # a resumed plan may finish on newer code than it started on
         self.save()
         return result
 

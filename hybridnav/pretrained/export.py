@@ -41,9 +41,10 @@ def _json(path: Path, what: str) -> dict[str, Any]:
         raise HybridnavError(f"{path}: not valid JSON ({exc}); {what}") from exc
 
 
-def _commit(run: Path, log: dict[str, Any]) -> str | None:
-    """The run's commit: reproduce.json's, else the checkout the run folder sits in (None outside git)."""
-    return str(log["commit"]) if log.get("commit") else checkout_commit(run)
+def _commit(run: Path, log: dict[str, Any], stage: str) -> str | None:
+    """The commit a stage ran at (reproduce.json records it per stage); for a run that predates that record,
+    the checkout the run folder sits in (None outside git)."""
+    return log.get("stages", {}).get(stage, {}).get("commit") or checkout_commit(run)
 
 
 def _table1_rows(run: Path) -> dict[str, Any]:
@@ -105,7 +106,7 @@ def export(run: Path, dest: Path, fp16: bool) -> dict[str, Any]:
         raise HybridnavError(f"{run}: no trained model folder ({', '.join(SHIPPED)}); run the plan to its end")
     recipe = {k: data[k] for k in ("seed", "steps", "world", "world_params", "trajectories_per_world") if k in data}
     recipe.update({k: data[k] for k in ("explore_params", "world_generator") if k in data})
-    source = {"plan": "cpu", "run": str(run), "commit": _commit(run, log), "terrain": log.get("terrain")}
+    source = {"plan": "cpu", "run": str(run), "terrain": log.get("terrain")}
     worlds = {side: _world_seeds(split.get(side, [])) for side in ("train", "val", "test")}
     entries = {}
     dest.mkdir(parents=True, exist_ok=True)
@@ -124,6 +125,7 @@ def export(run: Path, dest: Path, fp16: bool) -> dict[str, Any]:
             "bytes": (dest / model / WEIGHTS).stat().st_size,
             "source": {
                 **source,
+                "commit": _commit(run, log, f"train {model}"),
                 "checkpoint": str(ckpt),
                 "source_sha256": read_config(ckpt)["weights_sha256"],
                 "epoch": trainer.get("epoch"),
