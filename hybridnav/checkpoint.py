@@ -259,6 +259,12 @@ def _fill(model: nn.Module, weights: Path, meta: dict[str, Any]) -> None:
         raise HybridnavError(
             f"{weights}: not a readable safetensors file ({exc}); retrain into a fresh --out directory"
         ) from exc
+    bad = [k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:  # a diverged run or a damaged file: it would load and then steer on NaN
+        raise HybridnavError(
+            f"{weights}: {len(bad)} tensor(s) hold NaN or infinite values (first: '{bad[0]}'); the run that wrote "
+            "them diverged or the file was damaged; retrain into a fresh --out directory"
+        )
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as exc:

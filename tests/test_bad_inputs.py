@@ -315,6 +315,16 @@ def _pickle_bytes(marker: Path) -> bytes:
     return buf.getvalue()
 
 
+def _nan_weights(ckpt: Path) -> bytes:
+    """The checkpoint's own safetensors with one weight set to NaN, as a diverged run would write it."""
+    from safetensors.torch import load_file, save
+
+    state = load_file(str(next(ckpt.glob("*/model.safetensors"))))
+    name = next(k for k, v in state.items() if v.is_floating_point())
+    state[name] = state[name].clone().fill_(float("nan"))
+    return save(state)
+
+
 UNREADABLE = "not a readable safetensors file"
 # (id, model, how the checkpoint is spoiled, what the one line must say)
 CHECKPOINT_CASES = [
@@ -324,6 +334,7 @@ CHECKPOINT_CASES = [
     ("pickle-as-safetensors", "viking", lambda c, m: _replace_weights(c, _pickle_bytes(m)), UNREADABLE),
     ("unknown-config-key", "lbpm", lambda c, _: _edit_config(c, no_such_key=1), "cannot rebuild the model"),
     ("gbpm-kind-edited", "gbpm", lambda c, _: _edit_config(c, kind="global_model"), "cannot rebuild the model"),
+    ("nan-weights", "viking", lambda c, _: _replace_weights(c, _nan_weights(c)), "NaN or infinite values"),
 ]
 
 
