@@ -38,7 +38,7 @@ def fake_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         save_checkpoint(run / name, model, name, trainer=_trainer(2, 3, 0.8), chosen=True, trained_with=ident)
     gbpm = GBPM(**tiny.model_kwargs("gbpm"))
     save_checkpoint(run / "gbpm", gbpm, "gbpm", "network", trainer=_trainer(1, 1, 0.7), chosen=True)
-    log = {"plan": "cpu", "terrain": "rough", "stages": {"train lbpm": {"commit": "abc123"}}}
+    log = {"plan": "cpu", "terrain": "rough", "stages": {"train lbpm": {"commits": ["abc123", "def456"]}}}
     (run / "reproduce.json").write_text(json.dumps(log))
     (run / "data").mkdir()
     recipe = {"seed": 0, "steps": 300, "world": "mujoco-outdoor", "world_generator": world_generator()}

@@ -114,6 +114,7 @@ def test_extended_trains_vint_and_nomad_after_the_plan_and_adds_their_agents(tmp
     stages = json.loads((out / "reproduce.json").read_text())["stages"]
     assert {k: stages[k]["wall_s"] for k in plan_stages} == {k: v["wall_s"] for k, v in plan_stages.items()}
     assert {"train vint", "train nomad", "table1 (extended)", "closed loop (extended)"} <= set(stages)
+    assert stages["train gnm"]["runs"] == 2 and len(stages["train gnm"]["commits"]) == 1  # one checkout here
     agents = {a["name"]: a for a in load_toml(out / "reproduce-quick-extended.toml")["agents"]}
     assert agents["NoMaD+GBPM"]["local_model"]["checkpoint"] == str(out / "nomad")
     assert agents["NoMaD+GBPM"]["global_model"]["checkpoint"] == str(out / "gbpm")

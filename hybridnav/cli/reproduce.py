@@ -202,7 +202,9 @@ class StageLog:
         entry["wall_s"] = round(entry["wall_s"] + time.perf_counter() - start, 1)
         entry["runs"] += 1
         entry["done"] = True
-        entry["commit"] = checkout_commit()  # a resumed plan may finish on newer code than it started on
+        commits = entry.setdefault("commits", [])  # in order: a resumed stage may finish on newer code
+        if checkout_commit() not in commits:
+            commits.append(checkout_commit())
         self.save()
         return result
 

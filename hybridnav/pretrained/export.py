@@ -42,9 +42,10 @@ def _json(path: Path, what: str) -> dict[str, Any]:
 
 
 def _commit(run: Path, log: dict[str, Any], stage: str) -> str | None:
-    """The commit a stage ran at (reproduce.json records it per stage); for a run that predates that record,
-    the checkout the run folder sits in (None outside git)."""
-    return log.get("stages", {}).get(stage, {}).get("commit") or checkout_commit(run)
+    """The commit a stage first ran at (reproduce.json records each stage's); for a run that predates that
+    record, the checkout the run folder sits in (None outside git)."""
+    commits = log.get("stages", {}).get(stage, {}).get("commits") or [checkout_commit(run)]
+    return commits[0]
 
 
 def _table1_rows(run: Path) -> dict[str, Any]:
