@@ -17,6 +17,7 @@ from typing import Any
 
 from hybridnav.checkpoint import resolve, trainer_info, verify_checkpoint
 from hybridnav.errors import HybridnavError
+from hybridnav.pretrained import is_pretrained
 
 SHORT_HASH = 12  # hex digits of sha256 shown in tables: enough to tell checkpoints apart by eye
 
@@ -44,6 +45,10 @@ class CheckpointProvenance:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+    def location(self) -> str:
+        """The checkpoint directory for a table cell, after the shipped name when it was named as one."""
+        return f"{self.path} ({self.checkpoint_dir})" if is_pretrained(self.path) else self.checkpoint_dir
 
     def config_text(self) -> str:
         """The constructor config on one line, sorted, for a table cell."""

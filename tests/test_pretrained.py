@@ -123,6 +123,9 @@ def test_an_experiment_names_a_shipped_checkpoint_and_its_provenance_says_so(shi
     assert agent.checkpoint == "pretrained:gnm"
     prov = experiment.check_inputs()[agent.name]["local_model.checkpoint"]
     assert prov["path"] == "pretrained:gnm" and prov["weights_sha256"] == file_sha256(shipped / "gnm" / WEIGHTS)
+    from hybridnav.eval.provenance import CheckpointProvenance
+
+    assert CheckpointProvenance(**prov).location() == f"pretrained:gnm ({shipped / 'gnm'})"  # the report's cell
 
 
 def _stale_copy(fake_run: Path, tmp_path: Path, **changed: object) -> Path:
@@ -210,3 +213,38 @@ def test_the_pretrained_plan_refuses_worlds_the_shipped_models_saw(shipped: Path
     assert main(["reproduce", "--plan", "pretrained", "--seed", "-1", "--out", str(tmp_path / "p")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "pick another --seed" in err
+
+
+# ------------------------------------------------------------------------------------------ the shipped set
+def test_every_shipped_checkpoint_matches_the_manifest_and_loads():
+    from hybridnav.cli.pretrained import verify_shipped
+
+    doc = pretrained.manifest()
+    assert {"lbpm", "gnm", "viking", "gbpm"} <= set(doc["checkpoints"])  # at least the paper's four
+    assert sum(e["bytes"] for e in doc["checkpoints"].values()) <= 30e6
+    for name, entry in doc["checkpoints"].items():
+        config = json.loads((pretrained.ROOT / name / "config.json").read_text())
+        assert config["weights_sha256"] == entry["sha256"] == file_sha256(pretrained.ROOT / name / WEIGHTS)
+        assert entry["source"]["plan"] == "cpu" and entry["source"]["epoch"] and entry["source"]["commit"]
+        assert entry["trained_with"]["model_code"] and entry["data"]["recipe"]["world_generator"]
+    assert len(verify_shipped()) == len(doc["checkpoints"])
+
+
+def test_the_classical_vs_learned_experiment_runs_on_the_shipped_weights_as_it_is(capsys):
+    from hybridnav.cli.main import main
+
+    config = Path(__file__).resolve().parents[1] / "eval" / "configs" / "classical-vs-learned.toml"
+    assert main(["eval", "validate", str(config)]) == 0, capsys.readouterr().err
+
+
+def test_far_close_on_the_check_set_stays_within_the_recorded_interval(tmp_path: Path):
+    """Regenerates the export's check set (world seeds no training used) and scores every shipped local model."""
+    from hybridnav.cli.main import build_parser
+    from hybridnav.cli.pretrained import _local_models, _terrain, check_figures, generate_check_set
+
+    doc = pretrained.manifest()
+    data = generate_check_set(build_parser(), tmp_path / "data", _terrain(doc))
+    now = check_figures(data, _local_models(doc), tmp_path / "table1")
+    for model, (value, _, _) in now.items():
+        _, low, high = doc["check"]["far_close"][model]
+        assert low <= value <= high, (model, value, low, high)

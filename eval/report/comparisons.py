@@ -104,7 +104,7 @@ class Report(ReportTables):
                         agent,
                         key,
                         p.name,
-                        p.checkpoint_dir,
+                        p.location(),
                         epoch_text(p),
                         p.short_hash,
                         p.config_text() or "none",
