@@ -2,7 +2,10 @@
 
 The episodes cover four classical agents (the ceiling, DWA alone, an arc fan with a heuristic and with the
 fusion selector) and all three trackers, on the flat world. Wall-clock timings are left out; every other metric
-must match to 1e-9 (metrics added after the file was written are not compared). Regenerate
+must match to 1e-6 (metrics added after the file was written are not compared). Not 1e-9: on another AMD EPYC
+host (2026-12-23) the same code and packages put the ceiling's route episode 4 at a final goal distance
+1e-8 m (5e-9 relative) from the stored one, a float-kernel difference between CPUs; any change of behaviour
+moves a metric by far more than 1e-6. Regenerate
 tests/data/fixed_episodes.json only for a change meant to move behaviour, and say so in the commit.
 """
 
@@ -24,7 +27,7 @@ def _timing(key: str) -> bool:
 
 def _same(a: object, b: object) -> bool:
     if isinstance(a, float) and isinstance(b, (int, float)):
-        return (math.isnan(a) and math.isnan(b)) or math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-9)
+        return (math.isnan(a) and math.isnan(b)) or math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-6)
     if isinstance(a, list) and isinstance(b, list):
         return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
     return a == b
