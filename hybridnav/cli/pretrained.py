@@ -129,19 +129,27 @@ def run_list(args: argparse.Namespace) -> int:
     if not doc["checkpoints"]:
         print(f"no checkpoints shipped in {ROOT}; `{doc.get('retrain', 'hybridnav pretrained export --run DIR')}`")
         return 0
-    print("| reference | model | epoch (chosen on) | validation far/close | Table I far/close | sha256 | MB |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    from hybridnav.eval.table import fmt_interval, markdown_table
+
+    rows = []
     for _, e in sorted(doc["checkpoints"].items()):
         src, fig = e["source"], e["figures"]
         sel = src.get("selection") or {}
         val = fig["validation"].get("val_far_close", fig["validation"].get("val_auroc"))
         t1 = fig.get("table1") and fig["table1"]["far_close"]
-        print(
-            f"| {e['reference']} | {e['model']} | {src['epoch']} of {src['epochs']} ({sel.get('metric', '—')}) | "
-            f"{'—' if val is None else f'{100 * val:.1f}'} | "
-            f"{'—' if not t1 else f'{t1[0]:.1f} [{t1[1]:.1f}–{t1[2]:.1f}]'} | {e['sha256'][:12]} | "
-            f"{e['bytes'] / 1e6:.2f} |"
+        rows.append(
+            [
+                e["reference"],
+                e["model"],
+                f"{src['epoch']} of {src['epochs']} ({sel.get('metric', '—')})",
+                "—" if val is None else f"{100 * val:.1f}",
+                fmt_interval(t1) if t1 else "—",
+                e["sha256"][:12],
+                f"{e['bytes'] / 1e6:.2f}",
+            ]
         )
+    header = ["reference", "model", "epoch (chosen on)", "validation far/close", "Table I far/close", "sha256", "MB"]
+    print("\n".join(markdown_table(header, rows)))
     commits = {e["source"]["commit"] for e in doc["checkpoints"].values()}
     print(f"\nfrom the cpu plan at commit {', '.join(sorted(str(c) for c in commits))}; retrain: `{doc['retrain']}`")
     return 0

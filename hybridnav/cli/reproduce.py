@@ -202,9 +202,9 @@ class StageLog:
         entry["wall_s"] = round(entry["wall_s"] + time.perf_counter() - start, 1)
         entry["runs"] += 1
         entry["done"] = True
-        commits = entry.setdefault("commits", [])  # in order: a resumed stage may finish on newer code
-        if checkout_commit() not in commits:
-            commits.append(checkout_commit())
+        commits, commit = entry.setdefault("commits", []), checkout_commit()  # a resumed stage may end on newer code
+        if commit not in commits:
+            commits.append(commit)
         self.save()
         return result
 
