@@ -16,7 +16,7 @@ import time
 import numpy as np
 import torch
 
-from hybridnav.data.gbpm_tiles import coverage_mask
+from hybridnav.data.coverage_worlds import coverage_mask
 from hybridnav.models.gbpm import GBPM, GBPMGlobalModel, tiled_predict
 from hybridnav.types import RasterMap
 

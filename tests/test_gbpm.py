@@ -10,7 +10,8 @@ from torch import nn
 
 from hybridnav import registry
 from hybridnav.checkpoint import save_checkpoint
-from hybridnav.data.gbpm_tiles import CoverageWorld, GBPMTiles, coverage_mask
+from hybridnav.data.coverage_worlds import CoverageWorld, coverage_mask
+from hybridnav.data.gbpm_tiles import GBPMTiles
 from hybridnav.errors import HybridnavError
 from hybridnav.models.gbpm import GBPM, GBPMGlobalModel, coverage_auroc, evaluate, focal_loss, tiled_predict
 from hybridnav.models.oracle import GroundTruthGlobalModel

@@ -5,15 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from hybridnav.data.gbpm_tiles import (
-    OVERHEAD_DIR,
-    CoverageWorld,
-    GBPMTiles,
-    _augment,
-    coverage_mask,
-    load_coverage_worlds,
-)
+from hybridnav.data.coverage_worlds import OVERHEAD_DIR, CoverageWorld, coverage_mask, load_coverage_worlds
+from hybridnav.data.gbpm_tiles import GBPMTiles, _augment
 from hybridnav.data.generate import MANIFEST
+from hybridnav.data.map_routes import route_file, write_routes
 from hybridnav.data.raster_io import write_raster_png
 from hybridnav.data.recon import write_recon
 from hybridnav.data.synthetic import synthetic_record
@@ -176,15 +171,45 @@ def _generated_dir(tmp_path, seeds=(1000, 1001)):
 
 
 def test_load_coverage_worlds_from_a_generated_directory(tmp_path):
+    """The split the local models use decides GBPM's worlds too: its test world is never loaded."""
     root = _generated_dir(tmp_path)
     worlds = load_coverage_worlds(root, half_width=0.3)
-    assert [w.name.rsplit("/", 1)[1] for w in worlds] == ["world001000", "world001001"]
-    for w, x in zip(worlds, (-2.0, 2.0)):
-        assert w.overhead.georef == GeoReference(37.9, -122.3) and w.mask.shape == (40, 40)
+    split = json.loads((root / "split.json").read_text())
+    (test_name,) = split["test"]
+    kept = {"world001000": -2.0, "world001001": 2.0}
+    kept.pop(test_name.split("_")[0])
+    assert [w.name.rsplit("/", 1)[1] for w in worlds] == list(kept)
+    for w, x in zip(worlds, kept.values()):
+        assert w.overhead.georef == GeoReference(37.9, -122.3) and w.mask.shape == (40, 40) and w.side == "train"
         cols = np.flatnonzero(w.mask.any(axis=0))
         assert np.allclose(w.overhead.pixel_to_world(np.array([0, cols.mean()]))[0], x, atol=0.3)
-    data = GBPMTiles(root, tile=16, tiles_per_epoch=4, val_fraction=0.5)
+    data = GBPMTiles(root, tile=16, tiles_per_epoch=4, val_fraction=0.5)  # one world: its own strip validates
     assert len(data.train_regions) == 1 and len(data.val_regions) == 1
+
+
+def test_map_routes_add_coverage_and_route_only_worlds_train(tmp_path):
+    """Routes of a recorded world widen its label; a world with routes and no recording joins training; the
+    split's validation world validates."""
+    root = _generated_dir(tmp_path)
+    split = {"train": [], "val": ["world001000_traj000"], "test": [], "seed": 0, "test_fraction": 0.0}
+    split["train"] = ["world001001_traj000"]
+    (root / "split.json").write_text(json.dumps({**split, "val_fraction": 0.5}))
+    before = {w.name[-6:]: w.mask.sum() for w in load_coverage_worlds(root)}
+    route = np.stack([np.full(30, -5.0), np.linspace(-8.0, 8.0, 30)], axis=1)
+    meta = {"world_seed": 1001}
+    write_routes(route_file(root, 1001), [route], meta)
+    write_routes(route_file(root, 1002), [route], {"world_seed": 1002})
+    img = np.full((40, 40, 3), 90, np.uint8)
+    grid = RasterMap(img, 0.5, -10.0, 10.0, GeoReference(37.9, -122.3))
+    write_raster_png(root / OVERHEAD_DIR / "world001002.png", grid, {})
+    worlds = {w.name[-6:]: w for w in load_coverage_worlds(root)}
+    assert worlds["001001"].mask.sum() > before["001001"] and worlds["001000"].mask.sum() == before["001000"]
+    assert {k: w.side for k, w in worlds.items()} == {"001000": "val", "001001": "train", "001002": "train"}
+    data = GBPMTiles(root, tile=16, tiles_per_epoch=4)
+    assert [r.world for r in data.val_regions] == [0] and [r.world for r in data.train_regions] == [1, 2]
+    route_file(root, 1002).write_bytes(b"garbage")
+    with pytest.raises(HybridnavError, match=r"world001002.npz: not a readable map-routes file.*hybridnav data routes"):
+        load_coverage_worlds(root)
 
 
 def test_load_coverage_worlds_bad_inputs(tmp_path, caplog):
@@ -192,10 +217,11 @@ def test_load_coverage_worlds_bad_inputs(tmp_path, caplog):
         load_coverage_worlds(tmp_path)
     root = _generated_dir(tmp_path)
     (root / "world999999_traj000.hdf5").write_bytes(b"not hdf5 at all")
-    worlds = load_coverage_worlds(root)  # the bad file is skipped with a warning
-    assert len(worlds) == 2 and "not a readable HDF5 file" in caplog.text
-    (root / OVERHEAD_DIR / "world001000.json").write_text('{"resolution": "fine"}')
-    with pytest.raises(HybridnavError, match=r"world001000.json\[resolution\]"):
+    worlds = load_coverage_worlds(root)  # the bad file is skipped with a warning (and the test world left out)
+    assert len(worlds) == 1 and "not a readable HDF5 file" in caplog.text
+    name = worlds[0].name.rsplit("/", 1)[1]
+    (root / OVERHEAD_DIR / f"{name}.json").write_text('{"resolution": "fine"}')
+    with pytest.raises(HybridnavError, match=rf"{name}.json\[resolution\]"):
         load_coverage_worlds(root)
 
 

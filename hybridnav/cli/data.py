@@ -1,4 +1,4 @@
-"""`hybridnav data generate`, `hybridnav data inspect` and `hybridnav data import-bag`."""
+"""`hybridnav data generate`, `data routes`, `data inspect` and `data import-bag`."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import argparse
 import inspect
 from pathlib import Path
 
-from hybridnav.cli.params import count, key_value
+from hybridnav.cli.params import count, count_or_zero, key_value, positive
 from hybridnav.data.bags.topics import topic_keys
 from hybridnav.errors import HybridnavError
 from hybridnav.outputs import check_output_dir
@@ -37,6 +37,20 @@ def run_generate(args: argparse.Namespace) -> int:
     print(
         f"wrote {files} trajectories × {args.steps} frames in {args.out} "
         f"({'complete' if manifest['complete'] else 'incomplete'}); check with `hybridnav data inspect {args.out}`"
+    )
+    return 0
+
+
+def run_routes(args: argparse.Namespace) -> int:
+    from hybridnav.data.map_data import generate_routes
+    from hybridnav.data.map_routes import ROUTES_DIR, RouteConfig
+
+    cfg = RouteConfig(routes=args.routes, goal_min=args.goal_min, goal_max=args.goal_max)
+    counts = generate_routes(Path(args.data), cfg, args.extra_worlds)
+    print(
+        f"map routes: {counts['driven']} world(s) driven, {counts['kept']} kept from an earlier run, "
+        f"{args.routes} routes each, in {Path(args.data) / ROUTES_DIR}; `hybridnav train gbpm --data {args.data}` "
+        "learns from them"
     )
     return 0
 
@@ -97,6 +111,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="exploration driver setting, repeatable (e.g. goal_max=10; see hybridnav/data/explore.py)",
     )
     g.set_defaults(func=run_generate)
+    r = verbs.add_parser(
+        "routes",
+        help="camera-free routes for GBPM's coverage labels, in every world of a generated directory (resumable)",
+        description="Drive hundreds of routes per world on poses alone (no camera, no physics), with the "
+        "exploration driver's planner, and cache each world's overhead map: the dense coverage GBPM learns "
+        "from (docs/gbpm.md). --extra-worlds adds worlds with routes but no camera recording; they train GBPM only.",
+    )
+    r.add_argument("--data", required=True, help="directory written by `hybridnav data generate`")
+    r.add_argument("--routes", type=count, default=300, help="routes per world (default 300)")
+    r.add_argument("--extra-worlds", type=count_or_zero, default=0, help="worlds with routes only (default 0)")
+    r.add_argument("--goal-min", type=positive, default=8.0, help="shortest route goal distance, m (default 8)")
+    r.add_argument("--goal-max", type=positive, default=35.0, help="longest route goal distance, m (default 35)")
+    r.set_defaults(func=run_routes)
     i = verbs.add_parser("inspect", help="summary of a dataset, with its validation problems")
     i.add_argument("path", help="generated directory, RECON .hdf5 file/directory, or visualnav directory")
     i.add_argument("--image-width", type=count, default=128)

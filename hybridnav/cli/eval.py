@@ -1,4 +1,5 @@
-"""`hybridnav eval {offline,run,validate,report,keys}`: Table I, closed-loop sweeps, their report, the file reference.
+"""`hybridnav eval {offline,run,map,validate,report,keys}`: Table I, closed-loop sweeps, maps against the truth,
+reports, the file reference.
 
 The verbs only parse arguments and print; the work is the harness's Python API in hybridnav.eval
 (run_offline, run_sweep, write_report, experiment_reference), which `hybridnav reproduce` calls the
@@ -10,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hybridnav.cli.params import count_or_zero
+from hybridnav.cli.params import count_or_zero, key_value
 from hybridnav.eval.executors import EXECUTORS
 from hybridnav.outputs import check_output_dir
 
@@ -83,11 +84,36 @@ def run_validate(args: argparse.Namespace) -> int:
         f"{args.config}: valid; {len(experiment.agents)} agents × {len(experiment.scenarios)} scenarios × "
         f"{len(experiment.seeds)} seeds = {episodes} episodes"
     )
+    from hybridnav.map_checks import constant_map_problem
+
     for agent, found in inputs.items():
         for key, prov in found.items():
             epoch = f", epoch {prov['epoch']}" if prov.get("epoch") is not None else ""
             sha = prov.get("weights_sha256") or prov.get("sha256")
             print(f"  {agent} {key}: {prov['path']}" + (f" (sha256 {sha[:12]}{epoch})" if sha else ""))
+            problem = constant_map_problem(prov["path"]) if prov.get("name") == "gbpm" else None
+            if problem:
+                print(f"  warning: {agent} {key}: {problem}")
+    return 0
+
+
+def run_map(args: argparse.Namespace) -> int:
+    from hybridnav.costmap import CostTransform
+    from hybridnav.eval.map_eval import parse_map_models, score_maps, write_map_report
+
+    check_output_dir(args.out)
+    specs = parse_map_models(args.models)
+    params = {"size_m": args.size_m, "terrain": args.terrain, **dict(args.world_param or [])}
+    seeds = [args.world_seed + i for i in range(args.worlds)]
+    transform = CostTransform(weight=args.cost_weight, p_lethal=args.p_lethal)
+    out = Path(args.out)
+    rows = score_maps(specs, seeds, args.world, params, args.pairs, transform, args.seed, out / "pictures")
+    setting = (
+        f"{args.world} {params}; routes on cost 1 + {args.cost_weight:g}·(−log p), lethal below p = {args.p_lethal:g}"
+    )
+    path = write_map_report(rows, out, specs, seeds, setting)
+    print(path.read_text(encoding="utf-8"))
+    print(f"wrote {path}, {out / 'map_quality.csv'} and a picture per world in {out / 'pictures'}")
     return 0
 
 
@@ -162,6 +188,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     v.add_argument("config", help="experiment TOML")
     v.set_defaults(func=run_validate)
+
+    m = verbs.add_parser(
+        "map",
+        help="global maps (GBPM, plugins) scored against the truth of worlds no training used",
+        description="AUROC of traversable vs untraversable cells, per hazard class, calibration, the map's spread, "
+        "and A* routes on its cost scored on the truth, beside the ground-truth map and a constant (docs/gbpm.md).",
+    )
+    m.add_argument(
+        "--models",
+        nargs="+",
+        default=[],
+        metavar="LABEL=CKPT|NAME",
+        help="GBPM checkpoints as LABEL=DIR (gbpm=pretrained:gbpm) or registered global models by name; "
+        "ground-truth and a constant map are always scored",
+    )
+    m.add_argument("--out", required=True, help="directory for map_quality.md, map_quality.csv and pictures/")
+    m.add_argument("--world-seed", type=int, default=970000, help="first world seed (default 970000)")
+    m.add_argument("--worlds", type=count_or_zero, default=5, help="worlds, seeds from --world-seed on (default 5)")
+    m.add_argument("--world", default="mujoco-outdoor", help="world registry name")
+    m.add_argument("--size-m", type=float, default=120.0, help="world side in metres (default 120, the plans')")
+    m.add_argument("--terrain", choices=["rough", "flat"], default="rough")
+    m.add_argument("--world-param", type=key_value, action="append", metavar="KEY=VALUE", help="more world settings")
+    m.add_argument("--pairs", type=count_or_zero, default=50, help="route start/goal pairs per world (default 50)")
+    m.add_argument("--cost-weight", type=float, default=1.0, help="cost transform weight w (default 1)")
+    m.add_argument("--p-lethal", type=float, default=0.05, help="lethal below this probability (default 0.05)")
+    m.add_argument("--seed", type=int, default=0, help="seed of the route pairs")
+    m.set_defaults(func=run_map)
 
     rep = verbs.add_parser("report", help="Tables II/III, ablations and plots from a sweep's result store")
     rep.add_argument("dir", help="the --out directory of `hybridnav eval run`")

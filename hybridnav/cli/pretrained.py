@@ -100,10 +100,14 @@ def verify_shipped() -> list[str]:
 
 
 def run_check(args: argparse.Namespace) -> int:
+    from hybridnav.map_checks import constant_map_problem
     from hybridnav.pretrained import PREFIX, manifest
 
     for line in verify_shipped():
         print(line)
+    if "gbpm" in manifest()["checkpoints"]:
+        problem = constant_map_problem(f"{PREFIX}gbpm")
+        print(f"warning: {problem}" if problem else f"{PREFIX}gbpm: its kept epoch's map varies (val_spread)")
     if not args.figures:
         return 0
     doc = manifest()

@@ -26,6 +26,9 @@ from hybridnav.pretrained import PREFIX, manifest
 from hybridnav.source_identity import checkout_commit
 
 LOCAL_MODELS = ("viking", "gnm", "lbpm")
+# GBPM is scored against the truth of these worlds (`hybridnav eval map`): no plan trains on them.
+MAP_SCORE_WORLD_SEED, MAP_SCORE_WORLDS = 970000, 5
+MAP_EXTRA_WORLDS_CPU = 24  # route-only worlds of the cpu plan (docs/gbpm.md: what they buy)
 # `--extended`: the newer baselines, trained and scored the same way, with their agents in the closed loop.
 EXTENDED_MODELS = ("vint", "nomad")
 EXTENDED_AGENTS = "reproduce-extended-agents.toml"
@@ -45,6 +48,9 @@ class Plan:
     # "[section] key" settings over the experiment file's, and the agents kept (all when empty)
     closed_loop: tuple[tuple[str, str, Any], ...] = ()
     agents: tuple[str, ...] = ()
+    # GBPM's label (docs/gbpm.md): camera-free routes per world, and worlds with routes only
+    map_routes: int = 300
+    map_extra_worlds: int = 0
 
 
 PLANS = {
@@ -57,6 +63,7 @@ PLANS = {
         world_size_m=60,
         train_profile="quick",
         experiment="reproduce-quick.toml",
+        map_routes=60,
     ),
     # Under an hour on 2 CPU cores, with models that learn: 12 worlds × 4 recordings × 300 frames
     # (2 worlds for validation and 2 for test, 8 recordings each, held out by the split), the cpu training
@@ -72,6 +79,7 @@ PLANS = {
         train_profile="cpu",
         experiment="reproduce-cpu.toml",
         explore_params=(("goal_min", 2.0), ("goal_max", 6.0)),
+        map_extra_worlds=MAP_EXTRA_WORLDS_CPU,
     ),
     # The paper's training settings (30 epochs, batch 32) on a RECON-sized share of generated data,
     # and the closed-loop sweep with many more trials than the paper's 5 per cell. Hours on a GPU.
@@ -240,6 +248,21 @@ def _generate(data: Path, plan: Plan, seed: int, terrain: str) -> list[str]:
     ]
 
 
+def _routes(data: Path, plan: Plan) -> list[str]:
+    return [
+        *("data", "routes", "--data", str(data), "--routes", str(plan.map_routes)),
+        *("--extra-worlds", str(plan.map_extra_worlds)),
+    ]
+
+
+def _map_quality(out: Path, plan: Plan, terrain: str, checkpoint: str) -> list[str]:
+    return [
+        *("eval", "map", "--models", f"gbpm={checkpoint}", "--out", str(out / "map")),
+        *("--world-seed", str(MAP_SCORE_WORLD_SEED), "--worlds", str(MAP_SCORE_WORLDS)),
+        *("--size-m", str(plan.world_size_m), "--terrain", terrain),
+    ]
+
+
 def _train_all(args: argparse.Namespace, plan: Plan, out: Path, log: StageLog, models: tuple[str, ...]) -> None:
     """Every local model once per training seed, GBPM once: Table I scores local models, and the global map
     is not the comparison."""
@@ -302,7 +325,11 @@ def run(args: argparse.Namespace) -> int:
     data = out / "data"
     log.run("data", lambda: _run(args.parser, _generate(data, plan, data_seed, args.terrain)))
     if not shipped:
+        log.run("map routes", lambda: _run(args.parser, _routes(data, plan)))
         _train_all(args, plan, out, log, local_models)
+    gbpm = f"{PREFIX}gbpm" if shipped else str(model_dir(out, "gbpm", args.seed, args.seed))
+    if not log.done("map quality"):
+        log.run("map quality", lambda: _run(args.parser, _map_quality(out, plan, args.terrain, gbpm)))
     table1 = ("table1" if len(seeds) == 1 else f"table1 ({len(seeds)} training seeds)") + extra
     if log.done(table1):
         print(f"\nTable I: kept from an earlier run ({table_dir / 'table1.md'})", flush=True)
@@ -326,11 +353,13 @@ def run(args: argparse.Namespace) -> int:
     report = log.run("report" + extra, lambda: write_report(out / "closed-loop", out / "report"))
     log.save(
         table1=str(table_dir / "table1.md"),
+        map_quality=str(out / "map" / "map_quality.md"),
         report=str(report),
         closed_loop={k: v for k, v in summary.items() if k != "failures"},
     )
     print(
-        f"\nTable I: {table_dir / 'table1.md'}\nTables II and III, ablations, plots: {report}\nstage times: {log.path}"
+        f"\nTable I: {table_dir / 'table1.md'}\nGBPM against the truth: {out / 'map' / 'map_quality.md'}\n"
+        f"Tables II and III, ablations, plots: {report}\nstage times: {log.path}"
     )
     failed = failed_line(summary, f"`hybridnav eval run {label} --out {out / 'closed-loop'} --retry-failed`")
     if failed:  # the tables are written, but a crashed episode is not a result

@@ -190,11 +190,13 @@ def _train(args: argparse.Namespace) -> int:
     if args.model == "gbpm":
         if args.dataset:
             raise HybridnavError("--dataset applies to local models; gbpm reads the generated worlds in --data")
+        from hybridnav.data.coverage_worlds import write_map_worlds
         from hybridnav.data.gbpm_tiles import GBPMTiles
         from hybridnav.models.gbpm import GBPM, evaluate
 
         model = GBPM(**_model_kwargs(args, profile, GBPM, "network 'gbpm'"))
         data: Any = GBPMTiles(args.data, **profile.data_kwargs("gbpm"))
+        write_map_worlds(Path(args.out), data.worlds)
         kind, select = "network", Selection("val_auroc", higher_is_better=True)
     else:
         model, data = _local(args, profile)
@@ -226,4 +228,10 @@ def _train(args: argparse.Namespace) -> int:
             f"done: {len(history)} epochs; kept epoch {best['epoch']} ({select.metric} {best[select.metric]:.4g}, "
             f"the best on validation); checkpoint {args.out}"
         )
+    if args.model == "gbpm":
+        from hybridnav.map_checks import constant_map_problem
+
+        problem = constant_map_problem(args.out)
+        if problem:
+            print(f"warning: {problem}")
     return 0

@@ -7,9 +7,11 @@ at speed); everything else is background.
 
 Tiles are drawn at random per epoch (a share of them centred on driven cells, since most of a map
 was never visited), flipped and rotated together with their mask, and fully determined by
-(epoch, seed). The validation split is whole held-out worlds (the last seeds), or with a single world
-its eastern strip (val_fraction of its width, at least one tile); the trainer keeps the epoch that scores
-best there. GBPM is tested where it is used: in the closed loop, on worlds no recording was driven in.
+(epoch, seed). Validation is the data split's validation worlds when the worlds carry sides (a data
+directory with split.json, hybridnav.data.coverage_worlds); otherwise whole held-out worlds (the last ones),
+or with a single world its eastern strip (val_fraction of its width, at least one tile). The trainer keeps
+the epoch that scores best there. GBPM is scored against the truth by `hybridnav eval map`, on worlds no
+training used.
 """
 
 from __future__ import annotations
@@ -19,109 +21,14 @@ import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-import h5py
 import numpy as np
 import torch
 
-from hybridnav.data.files import dataset_files
-from hybridnav.data.generate import MANIFEST, read_manifest
-from hybridnav.data.raster_io import read_grid_json, read_rgb, write_raster_png
-from hybridnav.data.recon import EXTRAS
-from hybridnav.errors import HybridnavError, where
-from hybridnav.progress import progress
-from hybridnav.types import RasterMap
+from hybridnav.data.coverage_worlds import CoverageWorld, load_coverage_worlds
+from hybridnav.errors import HybridnavError
 
 log = logging.getLogger(__name__)
-
-# Cells of candidate bounding boxes processed per vectorised chunk (bounds memory to ~100 MB).
-_CHUNK_CELLS = 2_000_000
-
-
-def _segments(polyline: np.ndarray, max_segment: float) -> tuple[np.ndarray, np.ndarray]:
-    """Segment end points (a, b) of one polyline, plus every point as a zero-length segment.
-
-    Rows with NaN break the polyline; steps longer than max_segment are treated as jumps (a reset
-    or a GNSS glitch), not as driven ground.
-    """
-    p = np.asarray(polyline, dtype=np.float64).reshape(-1, 2)
-    finite = np.isfinite(p).all(axis=1)
-    a, b = p[:-1], p[1:]
-    keep = finite[:-1] & finite[1:] & (np.linalg.norm(b - a, axis=1) <= max_segment)
-    pts = p[finite]
-    return np.concatenate([a[keep], pts]), np.concatenate([b[keep], pts])
-
-
-def coverage_mask(
-    grid: RasterMap, polylines: Sequence[np.ndarray], half_width: float, max_segment: float = 5.0
-) -> np.ndarray:
-    """(H, W) bool: cells whose centre is within `half_width` metres of any driven segment.
-
-    The radius is at least half a cell diagonal, so every cell the driven centre line crosses is
-    marked however coarse the map (a path never breaks into dots).
-    Exact point-to-segment distances over each segment's bounding box, fully vectorised.
-    """
-    h, w = grid.shape
-    mask = np.zeros((h, w), dtype=bool)
-    if not polylines:
-        return mask
-    pairs = [_segments(p, max_segment) for p in polylines]
-    a = np.concatenate([s[0] for s in pairs])
-    b = np.concatenate([s[1] for s in pairs])
-    if len(a) == 0:
-        return mask
-    # Continuous (col, row) pixel coordinates with cell centres on integers.
-    pa, pb = (grid.world_to_pixel(xy)[:, ::-1] - 0.5 for xy in (a, b))
-    # A micro-pixel of slack so a cell exactly at the radius counts despite float round-off (0.3/0.1 < 3).
-    rad = max(half_width / grid.resolution, math.sqrt(0.5)) + 1e-6
-    lo = np.ceil(np.minimum(pa, pb) - rad).astype(np.int64)
-    hi = np.floor(np.maximum(pa, pb) + rad).astype(np.int64)
-    lo = np.maximum(lo, 0)
-    hi = np.minimum(hi, [w - 1, h - 1])
-    inside = (lo <= hi).all(axis=1)
-    if not inside.any():
-        return mask
-    pa, pb, lo, hi = pa[inside], pb[inside], lo[inside], hi[inside]
-    span = hi - lo + 1
-    cells = span[:, 0] * span[:, 1]
-    csum = np.cumsum(cells)
-    cuts = np.searchsorted(csum, np.arange(1, math.ceil(csum[-1] / _CHUNK_CELLS)) * _CHUNK_CELLS)
-    for sl in (slice(int(i), int(j)) for i, j in zip([0, *cuts], [*cuts, len(cells)]) if j > i):
-        n = cells[sl]
-        seg = np.repeat(np.arange(n.size), n)
-        local = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-        bw = span[sl, 0][seg]
-        col = lo[sl, 0][seg] + local % bw
-        row = lo[sl, 1][seg] + local // bw
-        sa, d = pa[sl][seg], (pb[sl] - pa[sl])[seg]
-        q = np.stack([col, row], axis=1) - sa
-        dd = (d * d).sum(axis=1)
-        t = np.clip((q * d).sum(axis=1) / np.maximum(dd, 1e-12), 0.0, 1.0)  # zero-length: q·d = 0
-        off = q - t[:, None] * d
-        hit = (off * off).sum(axis=1) <= rad * rad
-        mask[row[hit], col[hit]] = True
-    return mask
-
-
-@dataclass
-class CoverageWorld:
-    """One world's overhead image (RGB uint8) and its coverage label on the same grid."""
-
-    name: str
-    overhead: RasterMap
-    mask: np.ndarray  # (H, W) bool
-
-    def __post_init__(self) -> None:
-        data = self.overhead.data
-        if data.ndim != 3 or data.shape[2] != 3 or data.dtype != np.uint8:
-            raise HybridnavError(
-                f"{self.name}: overhead map must be RGB uint8 (H, W, 3), got {data.dtype} {data.shape}"
-            )
-        if self.mask.shape != data.shape[:2]:
-            raise HybridnavError(
-                f"{self.name}: coverage mask {self.mask.shape} does not match overhead {data.shape[:2]}"
-            )
 
 
 @dataclass(frozen=True)
@@ -215,6 +122,10 @@ class GBPMTiles:
 
     def _split(self, val_fraction: float) -> tuple[list[_Region], list[_Region]]:
         whole = [_Region(i, 0, w.mask.shape[0], 0, w.mask.shape[1]) for i, w in enumerate(self.worlds)]
+        if any(w.side == "val" for w in self.worlds):  # the data split's validation worlds
+            return [r for r in whole if self.worlds[r.world].side == "train"], [
+                r for r in whole if self.worlds[r.world].side == "val"
+            ]
         if val_fraction == 0.0:
             return whole, []
         if len(whole) > 1:
@@ -279,94 +190,3 @@ class GBPMTiles:
         tiles = self.val_tiles()
         for i in range(0, len(tiles), batch_size):
             yield self._batch(tiles[i : i + batch_size])
-
-
-# ------------------------------------------------------------------------------------ from a data directory
-
-OVERHEAD_DIR = "gbpm_overhead"  # inside the data dir: one PNG + grid JSON per world seed
-MAX_LETHAL_FRACTION = 0.05  # driven points on lethal ground beyond this: the seed is not the world driven in
-
-
-def _read_poses(path: Path) -> tuple[int | None, np.ndarray]:
-    """(world seed, (T, 2) positions) of one generated file; ground-truth poses when present, as the
-    overhead map is drawn in the true world frame, not in drifting odometry."""
-    try:
-        with h5py.File(path, "r") as f:
-            extras = f.get(EXTRAS)
-            seed = int(extras.attrs["world_seed"]) if extras is not None and "world_seed" in extras.attrs else None
-            key = f"{EXTRAS}/true_pose" if f"{EXTRAS}/true_pose" in f else "jackal/position"
-            if key not in f:
-                raise HybridnavError(f"{where(path, key)}: missing key; a trajectory needs its positions")
-            xy = np.asarray(f[key][()], dtype=np.float64)
-    except (OSError, KeyError, RuntimeError, ValueError) as exc:  # h5py's ways of saying "truncated"
-        raise HybridnavError(f"{path}: not a readable HDF5 file ({exc}); re-generate it or remove it") from exc
-    if xy.ndim != 2 or xy.shape[1] < 2:
-        raise HybridnavError(f"{where(path, key)}: shape {xy.shape}, expected (T, 2+); re-generate the file")
-    return seed, xy[:, :2]
-
-
-def _world_overhead(root: Path, manifest: dict[str, Any], seed: int, positions: list[np.ndarray]) -> RasterMap:
-    """The world's overhead map from the cache, or rendered from its seed and cached.
-
-    A cache entry is reused when it names the same world and parameters, or names none (an image
-    the user put there). A fresh render is checked against the trajectories: if they run over
-    lethal ground the recorded seed cannot be the world they were driven in.
-    """
-    from hybridnav.registry import create
-
-    png = root / OVERHEAD_DIR / f"world{seed:06d}.png"
-    provenance = {"world": manifest.get("world"), "world_params": manifest.get("world_params", {}), "world_seed": seed}
-    if png.is_file() and png.with_suffix(".json").is_file():
-        meta, res, x0, y1, georef = read_grid_json(png.with_suffix(".json"))
-        if "world" not in meta or {k: meta.get(k) for k in provenance} == provenance:
-            return RasterMap(read_rgb(png), res, x0, y1, georef)
-    if not isinstance(provenance["world"], str):
-        raise HybridnavError(
-            f"{where(root / MANIFEST, 'world')}: missing; the overhead map of world {seed} cannot be "
-            f"rendered, put it in {png} with a grid JSON beside it"
-        )
-    world = create("world", provenance["world"], **{**provenance["world_params"], "world_seed": seed})
-    try:
-        overhead, cost = world.overhead_map(), world.cost_grid()
-    finally:
-        getattr(world, "close", lambda: None)()
-    pts = np.concatenate(positions)
-    lethal = float(np.mean(cost.sample(pts[np.isfinite(pts).all(axis=1)], outside=1.0) >= 1.0))
-    if lethal > MAX_LETHAL_FRACTION:
-        raise HybridnavError(
-            f"{root}: {lethal:.0%} of the positions recorded for world_seed {seed} lie on obstacles "
-            "of that world; the files' world seed is not the world they were driven in, regenerate "
-            "the data"
-        )
-    write_raster_png(png, overhead, {**provenance, "lethal_fraction": lethal})
-    return overhead
-
-
-def load_coverage_worlds(data_dir: str | Path, half_width: float = 0.3) -> list[CoverageWorld]:
-    """Every world of a `hybridnav data generate` directory with its coverage mask, by seed."""
-    root = Path(data_dir)
-    manifest = read_manifest(root) if root.is_dir() else None
-    if manifest is None:
-        raise HybridnavError(f"{root / MANIFEST}: missing; pass a directory written by `hybridnav data generate`")
-    by_seed: dict[int, list[np.ndarray]] = {}
-    for path in dataset_files(root, ("*.hdf5", "*.h5"), "RECON .hdf5"):
-        try:
-            seed, xy = _read_poses(path)
-        except HybridnavError as exc:
-            log.warning("%s; skipped", exc)
-            continue
-        if seed is None:
-            log.warning("%s: no %s.attrs[world_seed], so no overhead map to pair it with; skipped", path, EXTRAS)
-            continue
-        by_seed.setdefault(seed, []).append(xy)
-    if not by_seed:
-        raise HybridnavError(
-            f"{root}: no file with a world seed and positions; regenerate with `hybridnav data generate`"
-        )
-    worlds = []
-    for seed in progress(sorted(by_seed), desc="gbpm overhead maps", total=len(by_seed), unit="world"):
-        overhead = _world_overhead(root, manifest, seed, by_seed[seed])
-        worlds.append(
-            CoverageWorld(f"{root}/world{seed:06d}", overhead, coverage_mask(overhead, by_seed[seed], half_width))
-        )
-    return worlds

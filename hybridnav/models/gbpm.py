@@ -141,7 +141,12 @@ def coverage_auroc(prob: np.ndarray, mask: np.ndarray, bins: int = 4096) -> floa
 
 
 def evaluate(model: GBPM, data: Any, device: torch.device) -> dict[str, float]:
-    """Trainer hook: pixel AUROC of driven vs undriven cells over the validation tiles."""
+    """Trainer hook: pixel AUROC of driven vs undriven cells over the validation tiles, and the spread of p.
+
+    With dense map routes on the validation worlds the coverage is wide enough for this AUROC to tell a map
+    from a constant (0.50); the spread is logged every epoch so a collapse shows in the curve, not only in
+    the closed loop.
+    """
     probs, masks = [], []
     with torch.no_grad():
         for batch in data.val_batches(8):
@@ -149,7 +154,8 @@ def evaluate(model: GBPM, data: Any, device: torch.device) -> dict[str, float]:
             masks.append(batch["mask"].numpy() > 0.5)
     if not probs:
         return {}
-    return {"val_auroc": coverage_auroc(np.concatenate(probs), np.concatenate(masks))}
+    prob = np.concatenate(probs)
+    return {"val_auroc": coverage_auroc(prob, np.concatenate(masks)), "val_spread": float(prob.std())}
 
 
 def _ramp(tile: int, overlap: int) -> np.ndarray:

@@ -23,6 +23,7 @@ from safetensors.torch import load_file, save_file
 
 from hybridnav.checkpoint import CONFIG, TRAINER, WEIGHTS, file_sha256, read_config, resolve, trainer_info
 from hybridnav.errors import HybridnavError
+from hybridnav.map_checks import constant_map_problem
 from hybridnav.pretrained import FORMAT, MANIFEST, PREFIX
 from hybridnav.source_identity import checkout_commit
 
@@ -70,6 +71,13 @@ def _world_seeds(names: list[str]) -> list[int]:
     return sorted({int(m.group(1)) for n in names if (m := _WORLD.search(n))})
 
 
+def _gbpm_worlds(run: Path) -> dict[str, list[int]]:
+    """GBPM's own worlds (map_worlds.json beside its checkpoint): route-only worlds train it and the split's test
+    worlds never reach it, so the local models' split would misstate them."""
+    sides = _json(run / "gbpm" / "map_worlds.json", "retrain GBPM with this version (`hybridnav train gbpm`)")
+    return {"train": sorted(sides.get("train", [])), "val": sorted(sides.get("val", [])), "test": []}
+
+
 def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     """Write `ckpt` as a shipped checkpoint directory `dest`: its weights (fp16 on request), config.json
     with the new hash and the retrain command, and the trainer facts provenance reads. Returns config.json."""
@@ -105,6 +113,11 @@ def export(run: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     found = [m for m in SHIPPED if (run / m).is_dir()]
     if not found:
         raise HybridnavError(f"{run}: no trained model folder ({', '.join(SHIPPED)}); run the plan to its end")
+    if "gbpm" in found:
+        problem = constant_map_problem(run / "gbpm")
+        if problem:
+            raise HybridnavError(f"pretrained export refuses it: {problem}")
+    map_worlds = _gbpm_worlds(run) if "gbpm" in found else {}
     recipe = {k: data[k] for k in ("seed", "steps", "world", "world_params", "trajectories_per_world") if k in data}
     recipe.update({k: data[k] for k in ("explore_params", "world_generator") if k in data})
     source = {"plan": "cpu", "run": str(run), "terrain": log.get("terrain")}
@@ -135,7 +148,7 @@ def export(run: Path, dest: Path, fp16: bool) -> dict[str, Any]:
                 "selection": trainer.get("selection"),
             },
             "trained_with": meta.get("trained_with"),
-            "data": {"recipe": recipe, "world_seeds": worlds},
+            "data": {"recipe": recipe, "world_seeds": map_worlds if model == "gbpm" else worlds},
             "figures": {
                 "validation": {k: v for k, v in chosen.items() if k.startswith("val_")},
                 "table1": _figures(table1.get(meta["name"])) if meta["kind"] == "local_model" else None,

@@ -219,11 +219,11 @@ PROFILES["cpu"] = Profile(
             "horizon": 12,
             "coverage_samples": 16,
         },
-        "gbpm": {"base_width": 16, "depth": 4},
+        "gbpm": {"base_width": 8, "depth": 4},
         **_CPU_TOKEN_MODELS,
     },
-    model_epochs={"gnm": 7, "viking": 7, "lbpm": 5, "gbpm": 15},
-    data={"gbpm": {"tile": 128, "tiles_per_epoch": 128}},
+    model_epochs={"gnm": 7, "viking": 7, "lbpm": 5, "gbpm": 25},
+    data={"gbpm": {"tile": 96, "tiles_per_epoch": 640}},
 )
 
 
