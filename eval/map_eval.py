@@ -108,7 +108,8 @@ def score_world(
         row.update({f"{key}_mean_p": mean_p, f"{key}_auroc": auroc, f"{key}_cells": cells})
     true_prob = prob.with_data(cost_to_probability(world.cost_grid().data, "the world's cost grid"))
     routes = route_scores(prob.with_data(p.astype(np.float32)), true_prob, classes, pairs, transform)
-    row.update({f"routes_{k}": v for k, v in asdict(routes).items()})
+    row.update({f"routes_{k}": v for k, v in asdict(routes).items() if k != "by_class"})
+    row.update({f"routes_on_{name.replace(' ', '_')}": v for name, v in routes.by_class.items()})
     return row
 
 

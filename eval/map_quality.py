@@ -45,6 +45,7 @@ class RouteScore:
     touching: float  # share of found routes with any length on an untraversable cell
     length_ratio: float  # median, map route / true map's route, over pairs both found
     straight_untraversable_share: float  # the straight line's share, for scale
+    by_class: dict[str, float]  # share of route length on each untraversable class (they sum to the share)
 
 
 def auroc_between(high: np.ndarray, low: np.ndarray) -> float:
@@ -102,10 +103,16 @@ def route_pairs(
     return pairs
 
 
-def _untraversable_share(route: np.ndarray, classes: RasterMap) -> float:
+def _class_shares(route: np.ndarray, classes: RasterMap) -> np.ndarray:
+    """Share of the route's length on each TerrainClass (off the map counts as a building: a wall)."""
     pts = densify(route, classes.resolution / 4)
     cls = classes.sample(pts, outside=float(TerrainClass.BUILDING)).astype(np.int64)
-    return float(np.mean(~np.isin(cls, TRAVERSABLE_CLASSES)))
+    return np.bincount(cls, minlength=len(TerrainClass)) / max(len(cls), 1)
+
+
+def _untraversable_share(route: np.ndarray, classes: RasterMap) -> float:
+    shares = _class_shares(route, classes)
+    return float(1.0 - shares[list(TRAVERSABLE_CLASSES)].sum())
 
 
 def _route_length(route: np.ndarray) -> float:
@@ -126,13 +133,14 @@ def route_scores(
     cost, true_cost = (
         inflate(transform(p), robot_radius) if robot_radius > 0 else transform(p) for p in (prob, true_prob)
     )
-    shares, ratios, straight = [], [], []
+    shares, ratios, straight, per_class = [], [], [], []
     for start, goal in pairs:
         straight.append(_untraversable_share(np.stack([start, goal]), classes))
         route = planner.plan(cost, start, goal)
         if not route.found:
             continue
         shares.append(_untraversable_share(route.waypoints, classes))
+        per_class.append(_class_shares(route.waypoints, classes))
         truth = planner.plan(true_cost, start, goal)
         if truth.found:
             ratios.append(_route_length(route.waypoints) / max(_route_length(truth.waypoints), 1e-9))
@@ -143,4 +151,9 @@ def route_scores(
         touching=float(np.mean(np.asarray(shares) > 0)) if shares else math.nan,
         length_ratio=float(np.median(ratios)) if ratios else math.nan,
         straight_untraversable_share=float(np.mean(straight)) if straight else math.nan,
+        by_class={
+            CLASS_NAMES[c]: float(np.mean([p[c] for p in per_class])) if per_class else math.nan
+            for c in TerrainClass
+            if c not in TRAVERSABLE_CLASSES
+        },
     )

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -26,6 +27,12 @@ def _trainer(epoch: int, epochs: int, val: float) -> dict:
     return {"epoch": epoch, "epochs": epochs, "seed": 0, "history": history, "selection": selection, "settings": []}
 
 
+def _gbpm_trainer(spread: float) -> dict:
+    history = [{"epoch": 1, "val_auroc": 0.7, "val_spread": spread}]
+    selection = {"metric": "val_auroc", "value": 0.7, "epoch": 1, "higher_is_better": True}
+    return {"epoch": 1, "epochs": 1, "seed": 0, "history": history, "selection": selection, "settings": []}
+
+
 @pytest.fixture(scope="module")
 def fake_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A finished cpu-plan run folder with tiny models: what `pretrained export` reads."""
@@ -37,7 +44,8 @@ def fake_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ident = trained_with(model, world_generator())
         save_checkpoint(run / name, model, name, trainer=_trainer(2, 3, 0.8), chosen=True, trained_with=ident)
     gbpm = GBPM(**tiny.model_kwargs("gbpm"))
-    save_checkpoint(run / "gbpm", gbpm, "gbpm", "network", trainer=_trainer(1, 1, 0.7), chosen=True)
+    save_checkpoint(run / "gbpm", gbpm, "gbpm", "network", trainer=_gbpm_trainer(0.08), chosen=True)
+    (run / "gbpm" / "map_worlds.json").write_text(json.dumps({"train": [0, 12, 13], "val": [1]}))
     log = {"plan": "cpu", "terrain": "rough", "stages": {"train lbpm": {"commits": ["abc123", "def456"]}}}
     (run / "reproduce.json").write_text(json.dumps(log))
     (run / "data").mkdir()
@@ -74,7 +82,22 @@ def test_export_writes_each_checkpoint_with_where_it_came_from(fake_run: Path, s
     assert lbpm["data"]["recipe"]["world_generator"] == world_generator()
     assert lbpm["trained_with"]["world_generator"] == world_generator()
     assert doc["checkpoints"]["gbpm"]["figures"]["table1"] is None  # Table I scores local models only
+    # GBPM's own worlds: route-only worlds trained it, and the split's test worlds never reached it
+    assert doc["checkpoints"]["gbpm"]["data"]["world_seeds"] == {"train": [0, 12, 13], "val": [1], "test": []}
     assert not (shipped / "lbpm" / "optimizer.pt").exists()  # the optimiser state stays behind
+
+
+def test_export_refuses_a_near_constant_gbpm_before_writing_anything(fake_run: Path, tmp_path: Path):
+    from hybridnav.pretrained.export import export
+
+    run = tmp_path / "run"
+    shutil.copytree(fake_run, run)
+    gbpm = GBPM(**PROFILES["tiny"].model_kwargs("gbpm"))
+    save_checkpoint(run / "gbpm", gbpm, "gbpm", "network", trainer=_gbpm_trainer(0.019), chosen=True)
+    dest = tmp_path / "shipped"
+    with pytest.raises(HybridnavError, match=r"refuses it: .*gbpm: GBPM's kept epoch has val_spread 0.019, below 0.03"):
+        export(run, dest, fp16=True)
+    assert not dest.exists()
 
 
 def test_fp16_storage_halves_the_weights_and_changes_outputs_by_rounding_only(fake_run: Path, shipped: Path):

@@ -28,7 +28,6 @@ from hybridnav.source_identity import checkout_commit
 LOCAL_MODELS = ("viking", "gnm", "lbpm")
 # GBPM is scored against the truth of these worlds (`hybridnav eval map`): no plan trains on them.
 MAP_SCORE_WORLD_SEED, MAP_SCORE_WORLDS = 970000, 5
-MAP_EXTRA_WORLDS_CPU = 24  # route-only worlds of the cpu plan (docs/gbpm.md: what they buy)
 # `--extended`: the newer baselines, trained and scored the same way, with their agents in the closed loop.
 EXTENDED_MODELS = ("vint", "nomad")
 EXTENDED_AGENTS = "reproduce-extended-agents.toml"
@@ -48,7 +47,8 @@ class Plan:
     # "[section] key" settings over the experiment file's, and the agents kept (all when empty)
     closed_loop: tuple[tuple[str, str, Any], ...] = ()
     agents: tuple[str, ...] = ()
-    # GBPM's label (docs/gbpm.md): camera-free routes per world, and worlds with routes only
+    # GBPM's label (docs/gbpm.md): camera-free routes per recorded world, and worlds with routes only (24 of
+    # them gave the cpu plan's GBPM no measurable gain: AUROC 0.906 against 0.914 without)
     map_routes: int = 300
     map_extra_worlds: int = 0
 
@@ -79,7 +79,6 @@ PLANS = {
         train_profile="cpu",
         experiment="reproduce-cpu.toml",
         explore_params=(("goal_min", 2.0), ("goal_max", 6.0)),
-        map_extra_worlds=MAP_EXTRA_WORLDS_CPU,
     ),
     # The paper's training settings (30 epochs, batch 32) on a RECON-sized share of generated data,
     # and the closed-loop sweep with many more trials than the paper's 5 per cell. Hours on a GPU.
