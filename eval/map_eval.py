@@ -31,6 +31,7 @@ from hybridnav.eval.provenance import checkpoint_provenance, provenance_line
 from hybridnav.eval.table import markdown_table
 from hybridnav.eval.truth_classes import TRAVERSABLE_CLASSES, world_terrain_classes
 from hybridnav.interfaces import GlobalModel, PrivilegedObserver
+from hybridnav.models.constant import ConstantGlobalModel
 from hybridnav.progress import bar
 from hybridnav.registry import create
 from hybridnav.types import PrivilegedInputs, RasterMap
@@ -132,7 +133,7 @@ def score_maps(
         w = create("world", world, **{**world_params, "world_seed": ws})
         try:
             pair_list = route_pairs(world_terrain_classes(w), pairs, np.random.default_rng([seed, ws]))
-            maps = {CONSTANT: w.cost_grid().with_data(np.full(w.cost_grid().shape, 0.5, np.float32))}
+            maps = {CONSTANT: ConstantGlobalModel(0.5).predict(w.overhead_map())}
             maps.update({label: _predict(m, w) for label, m in models.items()})
             rows.extend(score_world(label, prob, w, pair_list, transform, ws) for label, prob in maps.items())
             if pictures is not None:

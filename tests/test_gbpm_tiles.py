@@ -263,3 +263,30 @@ def test_render_overhead_from_world_seed_and_check_it_against_the_trajectories(t
     (tmp_path / OVERHEAD_DIR / "world005000.png").unlink()
     with pytest.raises(HybridnavError, match="lie on obstacles"):
         load_coverage_worlds(tmp_path)
+
+
+def test_a_robots_own_gnss_tracks_label_its_own_overhead_image(tmp_path):
+    """The real-data path: recordings with GNSS and no world seed, over a georeferenced image of the site."""
+    from hybridnav.cli.main import main
+    from hybridnav.data.coverage_worlds import load_gnss_coverage
+    from hybridnav.data.synthetic import SYNTHETIC_GEOREF
+
+    # The robot's odometry frame is not the map's: GNSS alone places the track (20 m east of the odometry).
+    xy = np.stack([np.linspace(-6.0, 6.0, 40), np.full(40, 2.0)], axis=1)
+    rec = synthetic_record(xy, np.zeros(40), width=32, height=24)
+    rec.latlong = SYNTHETIC_GEOREF.to_latlon(xy + [20.0, 0.0])
+    write_recon(tmp_path / "data" / "site_a.hdf5", rec)
+    overhead = RasterMap(np.full((160, 160, 3), 120, np.uint8), 0.25, 0.0, 20.0, SYNTHETIC_GEOREF)  # x 0–40, y −20–20
+    write_raster_png(tmp_path / "site.png", overhead, {})
+    (world,) = load_gnss_coverage(tmp_path / "data", overhead)
+    cols = np.flatnonzero(world.mask.any(axis=0))
+    rows = np.flatnonzero(world.mask.any(axis=1))
+    assert overhead.pixel_to_world(np.array([rows.mean(), cols.mean()])) == pytest.approx([20.0, 2.0], abs=0.3)
+    off_site = RasterMap(overhead.data, 0.25, 500.0, 20.0, SYNTHETIC_GEOREF)
+    with pytest.raises(HybridnavError, match="no GNSS fix of its recordings lies on the --overhead image"):
+        load_gnss_coverage(tmp_path / "data", off_site)
+    out = tmp_path / "gbpm"
+    argv = ["train", "gbpm", "--data", str(tmp_path / "data"), "--overhead", str(tmp_path / "site.png")]
+    assert main([*argv, "--out", str(out), "--profile", "tiny", "--epochs", "1"]) == 0
+    assert json.loads((out / "map_worlds.json").read_text()) == {"train": [], "val": []}
+    assert main(["train", "lbpm", "--data", str(tmp_path / "data"), "--overhead", "x.png", "--out", str(out)]) == 2

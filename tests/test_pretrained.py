@@ -100,6 +100,25 @@ def test_export_refuses_a_near_constant_gbpm_before_writing_anything(fake_run: P
     assert not dest.exists()
 
 
+def test_export_only_replaces_the_named_models_and_keeps_the_rest(fake_run: Path, tmp_path: Path):
+    from hybridnav.pretrained.export import export
+
+    dest = tmp_path / "shipped"
+    before = export(fake_run, dest, fp16=True)["checkpoints"]
+    run = tmp_path / "run"
+    shutil.copytree(fake_run, run)
+    torch.manual_seed(1)
+    gbpm = GBPM(**PROFILES["tiny"].model_kwargs("gbpm"))
+    save_checkpoint(run / "gbpm", gbpm, "gbpm", "network", trainer=_gbpm_trainer(0.09), chosen=True)
+    (run / "lbpm").rename(run / "lbpm-gone")  # a model not named is not read at all
+    after = export(run, dest, fp16=True, only=("gbpm",))["checkpoints"]
+    assert after["gbpm"]["sha256"] != before["gbpm"]["sha256"]
+    assert {m: after[m] for m in LOCAL} == {m: before[m] for m in LOCAL}
+    assert file_sha256(dest / "lbpm" / WEIGHTS) == before["lbpm"]["sha256"]
+    with pytest.raises(HybridnavError, match="--only gbmp: not a shipped model"):
+        export(run, dest, fp16=True, only=("gbmp",))
+
+
 def test_fp16_storage_halves_the_weights_and_changes_outputs_by_rounding_only(fake_run: Path, shipped: Path):
     from hybridnav.pretrained.export import export
 

@@ -53,6 +53,27 @@ def check_figures(data: Path, models: list[str], out: Path) -> dict[str, list[fl
     return {m: [round(float(v), 4) for v in rows[m]["far_close"]] for m in models}
 
 
+# GBPM's check: its map against the truth of two worlds no training used (`hybridnav eval map`'s first two).
+MAP_CHECK_WORLDS = (970000, 970001)
+MAP_CHECK_TOLERANCE = 0.01  # AUROC; the same weights on the same worlds agree to about 1e-3 across hosts
+
+
+def check_map(terrain: str) -> dict[str, float]:
+    """The shipped GBPM's mean AUROC and spread against the truth on MAP_CHECK_WORLDS."""
+    from hybridnav.costmap import CostTransform
+    from hybridnav.eval.map_eval import ModelSpec, score_maps
+    from hybridnav.pretrained import PREFIX
+
+    spec = ModelSpec("gbpm", "gbpm", f"{PREFIX}gbpm")
+    params = {"size_m": 120.0, "terrain": terrain}
+    rows = [r for r in score_maps([spec], list(MAP_CHECK_WORLDS), "mujoco-outdoor", params, 0, CostTransform(), 0)]
+    mine = [r for r in rows if r["model"] == "gbpm"]
+    return {
+        "auroc": round(sum(r["auroc"] for r in mine) / len(mine), 4),
+        "spread_std": round(sum(r["spread_std"] for r in mine) / len(mine), 4),
+    }
+
+
 def _local_models(doc: dict[str, Any]) -> list[str]:
     return [m for m, e in doc["checkpoints"].items() if e["kind"] == "local_model"]
 
@@ -69,13 +90,15 @@ def run_export(args: argparse.Namespace) -> int:
     from hybridnav.pretrained.export import export
 
     run = Path(args.run)
-    doc = export(run, ROOT, fp16=not args.fp32)
+    doc = export(run, ROOT, fp16=not args.fp32, only=tuple(args.only or ()))
     check = run / "pretrained-check"
     data = generate_check_set(args.parser, check / "data", _terrain(doc))
     doc["check"] = {
         "generate": [*CHECK_GENERATE, "--world-param", f'terrain="{_terrain(doc)}"'],
         "far_close": check_figures(data, _local_models(doc), check / "table1"),
     }
+    if "gbpm" in doc["checkpoints"]:  # export has written the manifest the shipped GBPM now loads through
+        doc["check"]["map"] = {"worlds": list(MAP_CHECK_WORLDS), **check_map(_terrain(doc))}
     (ROOT / MANIFEST).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     total = sum(e["bytes"] for e in doc["checkpoints"].values())
     print(f"shipped {len(doc['checkpoints'])} checkpoints from {run} in {ROOT} ({total / 1e6:.1f} MB)")
@@ -116,6 +139,15 @@ def run_check(args: argparse.Namespace) -> int:
         data = generate_check_set(args.parser, Path(tmp) / "data", _terrain(doc))
         now = check_figures(data, _local_models(doc), Path(tmp) / "table1")
     failed = 0
+    if "gbpm" in doc["checkpoints"]:
+        want, got = doc.get("check", {}).get("map"), check_map(_terrain(doc))
+        ok = want is not None and abs(got["auroc"] - want["auroc"]) <= MAP_CHECK_TOLERANCE
+        failed += not ok
+        was = "not recorded" if want is None else f"recorded {want['auroc']:.3f}"
+        print(
+            f"{PREFIX}gbpm: AUROC against the truth {got['auroc']:.3f} (spread {got['spread_std']:.3f}) on worlds "
+            f"{', '.join(map(str, MAP_CHECK_WORLDS))}, {was}: {'ok' if ok else 'OFF'}"
+        )
     for model, (value, low, high) in sorted(now.items()):
         want = recorded.get(model)
         ok = want is not None and want[1] <= value <= want[2]
@@ -175,4 +207,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     e = verbs.add_parser("export", help="replace the shipped set with a finished cpu-plan run's chosen checkpoints")
     e.add_argument("--run", required=True, help="the --out of `hybridnav reproduce --plan cpu [--extended]`")
     e.add_argument("--fp32", action="store_true", help="store fp32 weights (default fp16: half the size)")
+    e.add_argument(
+        "--only",
+        nargs="+",
+        metavar="MODEL",
+        help="replace only these shipped models (e.g. gbpm), keeping the others and their manifest entries",
+    )
     e.set_defaults(func=run_export)

@@ -97,6 +97,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "size the frames are read at",
     )
     p.add_argument("--restart", action="store_true", help="ignore a checkpoint in --out and train from scratch")
+    p.add_argument(
+        "--overhead",
+        metavar="MAP.png",
+        help="gbpm on a robot's own recordings: their GNSS tracks over this overhead image, georeferenced by "
+        "MAP.json beside it (resolution, x_min, y_max, lat0, lon0; docs/data.md)",
+    )
     p.set_defaults(func=_main)
 
 
@@ -170,6 +176,8 @@ def _main(args: argparse.Namespace) -> int:
         raise HybridnavError(f"unknown model '{args.model}' for `hybridnav train`; models: {', '.join(trainable())}")
     if args.quick and args.profile not in (None, "quick"):
         raise HybridnavError(f"--quick and --profile {args.profile} disagree; give one of them")
+    if args.overhead and args.model != "gbpm":
+        raise HybridnavError(f"--overhead applies to gbpm (its map's image); {args.model} reads only --data")
     check_output_dir(args.out)
     with writer_lock(args.out, "training folder"):  # before any data is read
         return _train(args)
@@ -195,7 +203,14 @@ def _train(args: argparse.Namespace) -> int:
         from hybridnav.models.gbpm import GBPM, evaluate
 
         model = GBPM(**_model_kwargs(args, profile, GBPM, "network 'gbpm'"))
-        data: Any = GBPMTiles(args.data, **profile.data_kwargs("gbpm"))
+        if args.overhead:
+            from hybridnav.cli.gbpm import load_overhead
+            from hybridnav.data.coverage_worlds import load_gnss_coverage
+
+            overhead = load_overhead(Path(args.overhead), None, None, None)
+            data: Any = GBPMTiles.from_worlds(load_gnss_coverage(args.data, overhead), **profile.data_kwargs("gbpm"))
+        else:
+            data = GBPMTiles(args.data, **profile.data_kwargs("gbpm"))
         write_map_worlds(Path(args.out), data.worlds)
         kind, select = "network", Selection("val_auroc", higher_is_better=True)
     else:

@@ -2,8 +2,8 @@
 
 A world's label is its coverage: every cell within the robot's half-width of a driven track, from two
 sources in the same directory:
-- the recordings' own poses (ground truth when the file has it, else the recorded positions; for an
-  imported bag, its GNSS track over the user's overhead image);
+- the recordings' own poses (ground truth when the file has it, else the recorded positions), or for a
+  robot's own recordings their GNSS tracks over the user's georeferenced overhead image (load_gnss_coverage);
 - camera-free map routes (`hybridnav data routes`, hybridnav.data.map_routes): hundreds of drives per
   world, which the paper's premise needs ("the more easily accessible areas will be covered by a larger
   number of trajectories"), and which may come from worlds no camera recording was made in.
@@ -33,6 +33,7 @@ from hybridnav.data.generate import MANIFEST, read_manifest
 from hybridnav.data.map_routes import ROUTES_DIR, read_routes
 from hybridnav.data.raster_io import read_grid_json, read_rgb, write_raster_png
 from hybridnav.data.recon import EXTRAS
+from hybridnav.data.segments import valid_latlon
 from hybridnav.data.split import load_or_create_split, split_group
 from hybridnav.errors import HybridnavError, where
 from hybridnav.progress import progress
@@ -267,6 +268,43 @@ def load_coverage_worlds(data_dir: str | Path, half_width: float = 0.3) -> list[
         mask = coverage_mask(overhead, by_seed[seed], half_width)
         worlds.append(CoverageWorld(f"{root}/world{seed:06d}", overhead, mask, sides.get(seed, "train")))
     return worlds
+
+
+def _read_latlong(path: Path) -> np.ndarray:
+    """(T, 2) valid GNSS fixes (lat, lon) of one RECON file; NaN rows where the fix is missing."""
+    try:
+        with h5py.File(path, "r") as f:
+            if "gps/latlong" not in f:
+                raise HybridnavError(f"{where(path, 'gps/latlong')}: missing; a GNSS track needs its fixes")
+            latlon = np.asarray(f["gps/latlong"][()], dtype=np.float64)
+    except (OSError, KeyError, RuntimeError, ValueError) as exc:
+        raise HybridnavError(f"{path}: not a readable HDF5 file ({exc}); re-import it or remove it") from exc
+    if latlon.ndim != 2 or latlon.shape[1] != 2:
+        raise HybridnavError(f"{where(path, 'gps/latlong')}: shape {latlon.shape}, expected (T, 2); re-import it")
+    return np.where(valid_latlon(latlon)[:, None], latlon, np.nan)
+
+
+def load_gnss_coverage(data_dir: str | Path, overhead: RasterMap, half_width: float = 0.3) -> list[CoverageWorld]:
+    """A robot's own recordings (e.g. `hybridnav data import-bag`) over its own overhead image: one world whose
+    label is where the GNSS tracks ran. The image's georeference places the fixes; GBPMTiles then holds out a
+    strip of it for validation (there is one world, so no world-level split)."""
+    root = Path(data_dir)
+    if overhead.georef is None:
+        raise HybridnavError(
+            "--overhead: the image has no georeference (lat0, lon0 in its grid JSON), so GNSS fixes cannot be "
+            "placed on it; write the JSON `hybridnav gbpm predict` reads"
+        )
+    tracks = []
+    for path in dataset_files(root, ("*.hdf5", "*.h5"), "RECON .hdf5"):
+        xy = overhead.georef.to_enu(_read_latlong(path))
+        tracks.append(xy)
+    inside = sum(int(overhead.contains(t[np.isfinite(t).all(axis=1)]).sum()) for t in tracks)
+    if inside == 0:
+        raise HybridnavError(
+            f"{root}: no GNSS fix of its recordings lies on the --overhead image; check the image's grid JSON "
+            "(resolution, x_min, y_max, lat0, lon0) against where the robot drove"
+        )
+    return [CoverageWorld(f"{root}/overhead", overhead, coverage_mask(overhead, tracks, half_width))]
 
 
 MAP_WORLDS = "map_worlds.json"  # in a GBPM training folder: the world seeds it trained and was chosen on

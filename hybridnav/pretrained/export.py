@@ -99,8 +99,11 @@ def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     return meta
 
 
-def export(run: Path, dest: Path, fp16: bool) -> dict[str, Any]:
-    """Replace the shipped set in `dest` with `run`'s chosen checkpoints; returns the manifest written."""
+def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Replace the shipped set in `dest` with `run`'s chosen checkpoints; returns the manifest written.
+
+    `only` replaces just those models and keeps every other shipped entry as it was (its weights and its
+    manifest record), so one retrained model can be shipped without retraining the rest."""
     log = _json(run / "reproduce.json", f"{run} is not a finished `hybridnav reproduce` run")
     if log.get("plan") != "cpu":
         raise HybridnavError(
@@ -110,9 +113,17 @@ def export(run: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     data = _json(run / "data" / "manifest.json", "the run's data folder is incomplete")
     split = _json(run / "data" / "split.json", "train a model on the run's data first")
     table1 = _table1_rows(run)
-    found = [m for m in SHIPPED if (run / m).is_dir()]
-    if not found:
-        raise HybridnavError(f"{run}: no trained model folder ({', '.join(SHIPPED)}); run the plan to its end")
+    unknown = sorted(set(only) - set(SHIPPED))
+    if unknown:
+        raise HybridnavError(f"--only {', '.join(unknown)}: not a shipped model; models: {', '.join(SHIPPED)}")
+    found = [m for m in SHIPPED if (run / m).is_dir() and (not only or m in only)]
+    if not found or (only and len(found) < len(only)):
+        missing = sorted(set(only or SHIPPED) - set(found))
+        raise HybridnavError(f"{run}: no trained model folder for {', '.join(missing)}; run the plan to its end")
+    kept = {}
+    if only:
+        previous = _json(dest / MANIFEST, "export the whole set first (without --only)")
+        kept = {m: e for m, e in previous.get("checkpoints", {}).items() if m not in found}
     if "gbpm" in found:
         problem = constant_map_problem(run / "gbpm")
         if problem:
@@ -154,6 +165,6 @@ def export(run: Path, dest: Path, fp16: bool) -> dict[str, Any]:
                 "table1": _figures(table1.get(meta["name"])) if meta["kind"] == "local_model" else None,
             },
         }
-    doc = {"format": FORMAT, "retrain": RETRAIN, "checkpoints": entries}
+    doc = {"format": FORMAT, "retrain": RETRAIN, "checkpoints": {**kept, **entries}}
     (dest / MANIFEST).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return doc
