@@ -83,7 +83,8 @@ def run_episode(
     rows = [(float(info.get("time", obs.time)), *pose)]
     collisions, touching, reached, success = 0, False, 0, False
     final = len(plan.goals) - 1
-    for _ in range(int(math.ceil(scenario.time_limit_s / dt - 1e-9))):
+    time_limit_s = scenario.episode_time_limit(plan.shortest_path_m)
+    for _ in range(int(math.ceil(time_limit_s / dt - 1e-9))):
         decisions_before = stack.decision_count
         command = stack.act(obs)
         if recorder is not None:
@@ -125,6 +126,7 @@ def run_episode(
     metrics.update(
         {
             "failure": failure,
+            "time_limit_s": time_limit_s,
             **plan.difficulty,
             "goal_distance_m": plan.goal_distance_m,
             "shortest_path_source": plan.shortest_path_source,

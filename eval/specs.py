@@ -24,6 +24,7 @@ SCENARIO_KINDS = ("exploration", "route")
 
 
 EPISODE_LIMIT = "simulated seconds; a longer episode takes hours of wall-clock time"
+TIME_LIMITS = ("fixed", "route")
 
 COMPONENT_KEYS = ("local_model", "global_model", "global_planner", "selector", "tracker")
 
@@ -112,7 +113,18 @@ class ScenarioSpec:
     canopy_target: Fraction = 0.3
     """Route: share of the route to lay under tree canopy (hidden from the overhead map), in [0, 1]."""
     time_limit_s: Annotated[float, Range(gt=0.0, le=3600.0, why=EPISODE_LIMIT)] = 60.0
-    """Simulated seconds before an episode ends unsuccessful."""
+    """Simulated seconds before an episode ends unsuccessful (`time_limit = "fixed"`), and the ceiling of a
+    route-based limit."""
+    time_limit: str = "fixed"
+    """`fixed`: every episode gets time_limit_s. `route`: each episode its own, from its reference route (the
+    reference planner's shortest path over the world's true free ground): its length at route_speed_m_s, at
+    least time_limit_floor_s and at most time_limit_s. BARN scores against the optimal traversal time; a fixed
+    limit per band fails the 4–30 m straight lines that the rough terrain turns into 60–100 m detours."""
+    route_speed_m_s: Annotated[float, Range(gt=0.0, le=10.0)] = 0.5
+    """`time_limit = "route"`: the speed the reference route is allowed at (a third of the Jackal's 1.5 m/s: the
+    rough ground's slow classes, turns and replanning; docs/classical.md has the calibration)."""
+    time_limit_floor_s: Annotated[float, Range(gt=0.0, le=3600.0, why=EPISODE_LIMIT)] = 20.0
+    """`time_limit = "route"`: the shortest limit any episode gets (start-up, the first turn towards the goal)."""
     success_radius_m: Positive = 2.0
     """The final goal counts as reached this close (true position)."""
     waypoint_radius_m: Positive = 2.0
@@ -134,6 +146,19 @@ class ScenarioSpec:
             raise HybridnavError("key 'min_distance_m' must be below 'max_distance_m'")
         if self.leg_min_m > self.leg_max_m:
             raise HybridnavError("key 'leg_min_m' must not exceed 'leg_max_m'")
+        if self.time_limit not in TIME_LIMITS:
+            raise HybridnavError(f"key 'time_limit' must be one of {', '.join(TIME_LIMITS)}, got {self.time_limit!r}")
+        if self.time_limit == "route" and self.time_limit_floor_s > self.time_limit_s:
+            raise HybridnavError(
+                f"key 'time_limit_floor_s' ({self.time_limit_floor_s}) exceeds 'time_limit_s' ({self.time_limit_s}), "
+                "the route-based limit's ceiling; raise time_limit_s or lower the floor"
+            )
+
+    def episode_time_limit(self, reference_route_m: float) -> float:
+        """Simulated seconds one episode may run, given its reference route's length (see `time_limit`)."""
+        if self.time_limit == "fixed":
+            return self.time_limit_s
+        return min(self.time_limit_s, max(self.time_limit_floor_s, reference_route_m / self.route_speed_m_s))
 
     def sampling_key(self) -> str:
         """What decides start and goals; scenarios differing only in degradation knobs draw the same episodes."""

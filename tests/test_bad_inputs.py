@@ -104,6 +104,12 @@ EXPERIMENT_CASES = [
     ("p-lethal-2", {"agent": "p_lethal = 2.0"}, "key 'p_lethal' must be in [0, 1]"),
     ("time-limit-0", {"scenario": "time_limit_s = 0"}, "key 'time_limit_s' must be in (0, 3600]"),
     ("canopy-share", {"scenario": "canopy_target = 1.5"}, "key 'canopy_target' must be in [0, 1]"),
+    ("time-limit-kind", {"scenario": 'time_limit = "route-ish"'}, "key 'time_limit' must be one of fixed, route"),
+    (
+        "time-limit-floor",
+        {"scenario": 'time_limit = "route"\ntime_limit_floor_s = 500'},
+        "key 'time_limit_floor_s' (500) exceeds 'time_limit_s' (60.0)",
+    ),
     ("lbpm-no-checkpoint", {"local": '"lbpm"'}, "'lbpm' is a learned model with no checkpoint"),
     ("gnm-no-checkpoint", {"local": '{ name = "gnm", context_size = 2 }'}, "random_init = true to mean it"),
     ("seed-list-negative", {"experiment": "seeds = [3, -1]"}, "each ≥ 0"),

@@ -83,6 +83,17 @@ def plan_for(world: fakes.FakeWorld, goal: tuple[float, float] = (8.0, 0.0)) -> 
     return EpisodePlan(np.array([-8.0, 0.0, 0.0]), goals, world.georef.to_latlon(goals), 16.0, "straight line", 16.0)
 
 
+def test_a_route_time_limit_follows_the_reference_route_and_is_stored() -> None:
+    """16 m of reference route at 4 m/s is 4 s, above the 2 s floor and below the 60 s ceiling; a fixed limit
+    ignores the route."""
+    route = ScenarioSpec("s", time_limit="route", route_speed_m_s=4.0, time_limit_floor_s=2.0)
+    assert route.episode_time_limit(16.0) == 4.0 and route.episode_time_limit(1.0) == 2.0
+    assert route.episode_time_limit(1e6) == 60.0 and ScenarioSpec("s").episode_time_limit(16.0) == 60.0
+    world, agent = ClockWorld(obstacles=0), build_agent(spec())
+    metrics, traj = run_episode(world, agent, plan_for(world, (19.0, 19.0)), route, 0)
+    assert metrics["time_limit_s"] == 4.0 and metrics["episode_time_s"] == pytest.approx(4.0)
+
+
 @pytest.mark.parametrize("decision_hz", [4.0, 2.0])
 def test_context_is_4hz_and_renders_only_when_needed(decision_hz: float) -> None:
     torch.manual_seed(0)
