@@ -41,6 +41,14 @@ from hybridnav.checkpoint import load_model, read_config
 from hybridnav.data.samples import SampleIndex, frames_needed
 from hybridnav.device import resolve_device
 from hybridnav.errors import HybridnavError
+from hybridnav.eval.offline_actions import (
+    ACTION_HEADER,
+    ACTION_NOTE,
+    action_samples,
+    action_table,
+    reference_figures,
+    score_actions,
+)
 from hybridnav.eval.provenance import (
     SHORT_HASH,
     CheckpointProvenance,
@@ -228,8 +236,11 @@ def _order(rows: dict[str, dict[str, Any]]) -> list[str]:
     return sorted(rows, key=lambda label: (rank.get(rows[label]["registry_name"], len(rank)), list(rows).index(label)))
 
 
-def write_tables(rows: dict[str, dict[str, Any]], out: Path, notes: list[str]) -> None:
-    """table1.md (paper layout with a side column of the paper's figures), table1.csv, table1.json."""
+def write_tables(
+    rows: dict[str, dict[str, Any]], out: Path, notes: list[str], references: dict[str, dict[str, float]] | None = None
+) -> None:
+    """table1.md (paper layout with a side column of the paper's figures, then the actions table), table1.csv,
+    actions.csv and table1.json."""
     out.mkdir(parents=True, exist_ok=True)
     order = _order(rows)
     lines = [
@@ -247,6 +258,10 @@ def write_tables(rows: dict[str, dict[str, Any]], out: Path, notes: list[str]) -
     lines += [f"- {note}" for note in notes]
     seeds = group_summary(rows, COLUMNS)
     lines += seed_table(seeds, COLUMNS, HEADERS)
+    action_rows = action_table({k: rows[k] for k in order}, references or {}) if references else []
+    if action_rows:
+        lines += ["", "## Actions: proposed waypoints against the recorded future", ""]
+        lines += markdown_table(ACTION_HEADER, action_rows) + ["", ACTION_NOTE]
     lines += ["", "Checkpoints:", ""]
     lines += [
         f"- {label}: {provenance_line(CheckpointProvenance(**rows[label]['provenance']))}; "
@@ -273,10 +288,10 @@ def write_tables(rows: dict[str, dict[str, Any]], out: Path, notes: list[str]) -
                 + [row["n_pairs"], row["n_samples"]]
                 + [prov["checkpoint_dir"], prov["epoch"], prov["weights_sha256"][:SHORT_HASH], prov.get("seed", "")]
             )
-    (out / "table1.json").write_text(
-        json.dumps({"rows": {k: rows[k] for k in order}, "seeds": seeds, "notes": notes}, indent=2, default=str),
-        encoding="utf-8",
-    )
+    with (out / "actions.csv").open("w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerows([ACTION_HEADER[:-1] + ["verdict"], *(r for r in action_rows)])
+    doc = {"rows": {k: rows[k] for k in order}, "seeds": seeds, "notes": notes, "action_references": references}
+    (out / "table1.json").write_text(json.dumps(doc, indent=2, default=str), encoding="utf-8")
 
 
 def _row_labels(models: dict[str, list[Path]], provs: dict[Path, CheckpointProvenance]) -> dict[str, tuple[str, Path]]:
@@ -341,6 +356,7 @@ def run_offline(
     # Each model reads the frames at the size it was trained at; samples and pairs depend only on the
     # trajectories' poses and lengths, so every model is still scored on the same pairs.
     by_size: dict[tuple[int, int], tuple[SampleIndex, FarClosePairs, list[Trajectory]]] = {}
+    actions: dict[tuple[int, int], tuple[SampleIndex, np.ndarray]] = {}
     rows: dict[str, dict[str, Any]] = {}
     for label, (group, path) in labels.items():
         prov = provs[label]
@@ -356,10 +372,12 @@ def run_offline(
                 test, context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=HORIZON, seed=seed + 1
             )
             by_size[size] = (test_index, FarClosePairs.build(test, seed=seed + 7), test)
+            actions[size] = action_samples(test, CONTEXT_SIZE, seed + 11)
         test_index, pairs, test = by_size[size]
         model = require_learned(load_model(path, dev), prov.name, "Table I (`hybridnav eval offline`)")
         rows[label] = {
             **score_model(model, test_index, pairs, test, dev, label, seed),
+            "actions": score_actions(model, *actions[size], seed, label),
             "registry_name": prov.name,
             "provenance": prov.to_dict(),
             **({"group": group, "train_seed": prov.seed} if len(models[group]) > 1 else {}),
@@ -369,5 +387,7 @@ def run_offline(
         f"data: {data_dir} ({len(test)} test trajectories from {len({recording(t.name) for t in test})} "
         f"recordings; {split})"
     ]
-    write_tables(rows, Path(out_dir), notes)
+    # The references read only poses, which every image size shares.
+    references = reference_figures(*next(iter(actions.values()))) if actions else {}
+    write_tables(rows, Path(out_dir), notes, references)
     return rows

@@ -21,6 +21,7 @@ from hybridnav.errors import HybridnavError
 from hybridnav.eval.offline import FarClosePairs, cluster_share, far_close_correct, parse_models, run_offline, within
 from hybridnav.interfaces import LearnedLocalModel, LocalPlanner
 from hybridnav.train.local_data import CONTEXT_SIZE, LocalTrainingData, read_trajectories, split_trajectories
+from hybridnav.types import Candidates
 
 
 @registry.register("local_model", "label-oracle-test")
@@ -41,7 +42,10 @@ class LabelOracle(nn.Module, LearnedLocalModel):
         raise NotImplementedError("scored only")
 
     def propose(self, decision, num_candidates):
-        raise NotImplementedError("scored only")
+        """Straight ahead, 0.25 m a frame (the synthetic drives' 1 m/s), whatever the goal."""
+        x = 0.25 * np.arange(1, 6, dtype=np.float64)
+        path = np.stack([x, np.zeros(5), np.ones(5), np.zeros(5)], axis=1)[None]
+        return Candidates(waypoints=path, distance=np.zeros(1), gnss_offset=np.full((1, 2), np.nan))
 
     def config(self):
         return {"sign": self.sign}
@@ -133,6 +137,23 @@ def test_known_models_give_known_figures(data_dir, tmp_path):
     assert rows["inverted"]["n_samples"] == len(labels)
     for k in (3, 2, 1):  # |−d − d| = 2d ≤ k
         assert rows["inverted"][f"le{k}"][0] == pytest.approx(100.0 * np.mean(2 * labels <= k))
+
+
+def test_actions_are_scored_against_the_recorded_future_beside_the_references(data_dir, tmp_path):
+    """The drives turn at constant rates, so holding the last step's curvature predicts them exactly; a model
+    that goes straight ahead at the right speed ties the straight reference and is flagged as not beating it."""
+    out = tmp_path / "table"
+    rows = run_offline(data_dir, {"straight": _oracle_checkpoint(tmp_path / "p", 1.0)}, out, device="cpu")
+    refs = json.loads((out / "table1.json").read_text())["action_references"]
+    curvature, straight = refs["constant curvature of the last step"], refs["straight ahead at the current speed"]
+    assert curvature["ade"] < 1e-3 and curvature["cos"] > 0.999 and straight["ade"] > 0.005
+    assert np.isnan(curvature["sideways_r"])  # one test recording, one turn rate: no sideways variation to match
+    mine = rows["straight"]["actions"]
+    assert mine["candidates"] == 1 and "best_of_k" not in mine
+    assert mine["single"]["ade"] == pytest.approx(straight["ade"], abs=1e-6)
+    md = (out / "table1.md").read_text()
+    assert "| straight | 1 |" in md and "**does not beat a reference**" in md
+    assert list(csv.reader((out / "actions.csv").open()))[0][:3] == ["model", "candidates", "ADE (m)"]
 
 
 def test_train_then_table_i_from_the_command_line(data_dir, tmp_path, capsys):
@@ -313,3 +334,20 @@ def test_resume_refuses_another_neighbour_run(data_dir, tmp_path):
     base = ["train", "gnm", "--data", str(data_dir), "--out", str(out), "--profile", "tiny", "--epochs", "1"]
     assert main([*base, "--neighbour-run", "4"]) == 0
     assert main([*base, "--epochs", "2"]) == 2  # the saved run shuffled runs of 4: refused, one line
+
+
+def test_action_figures_on_hand_made_paths():
+    from hybridnav.eval.offline_actions import action_figures, path_scores
+
+    rng = np.random.default_rng(0)
+    label = np.cumsum(rng.normal([0.25, 0.0], [0.02, 0.05], (50, 5, 2)), axis=1)
+    exact = path_scores(label, label)
+    assert exact["ade"] == 0.0 and exact["sideways_r"] == pytest.approx(1.0) and exact["cos"] == pytest.approx(1.0)
+    mirrored = path_scores(label * [1.0, -1.0], label)
+    assert mirrored["sideways_r"] == pytest.approx(-1.0)
+    paths = np.full((50, 8, 5, 2), np.nan)
+    paths[:, 0] = label + [0.0, 0.5]  # the first candidate 0.5 m to the left of every recorded waypoint
+    paths[:, 1] = label
+    figures = action_figures(paths, label)
+    assert figures["candidates"] == 2 and figures["single"]["ade"] == pytest.approx(0.5)
+    assert figures["best_of_k"]["ade"] == 0.0
