@@ -262,6 +262,16 @@ def _map_quality(out: Path, plan: Plan, terrain: str, checkpoint: str) -> list[s
     ]
 
 
+def _append_map_section(report: Path, map_quality: Path) -> None:
+    """Table I and the closed loop's report get the map GBPM made, scored against the truth, so a reader sees
+    whether the GBPM rows had a map worth the name."""
+    if not (report.is_file() and map_quality.is_file()):
+        return
+    section = map_quality.read_text(encoding="utf-8").replace("# Global maps against the truth", "## The learned map")
+    text = report.read_text(encoding="utf-8")
+    report.write_text(text.rstrip() + f"\n\n{section}\nFrom {map_quality}.\n", encoding="utf-8")
+
+
 def _train_all(args: argparse.Namespace, plan: Plan, out: Path, log: StageLog, models: tuple[str, ...]) -> None:
     """Every local model once per training seed, GBPM once: Table I scores local models, and the global map
     is not the comparison."""
@@ -343,6 +353,7 @@ def run(args: argparse.Namespace) -> int:
             *("--device", args.device, *(["--every-recording"] if shipped else []), "--models", *checkpoints),
         ]
         log.run(table1, lambda: _run(args.parser, offline))
+        _append_map_section(table_dir / "table1.md", out / "map" / "map_quality.md")
     print(f"\n$ hybridnav eval run {label} --out {out / 'closed-loop'} --workers {args.workers}", flush=True)
     summary = log.run(
         "closed loop" + extra,
@@ -350,6 +361,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(sweep_line(summary))
     report = log.run("report" + extra, lambda: write_report(out / "closed-loop", out / "report"))
+    _append_map_section(Path(report), out / "map" / "map_quality.md")
     log.save(
         table1=str(table_dir / "table1.md"),
         map_quality=str(out / "map" / "map_quality.md"),
