@@ -125,3 +125,37 @@ def test_predict_errors_are_one_line(tmp_path, checkpoint, capsys, case, message
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
+
+
+def _gbpm_with_spread(path, spread):
+    history = [{"epoch": 1, "val_auroc": 0.6, "val_spread": spread}]
+    save_checkpoint(path, GBPM(base_width=4, depth=2), "gbpm", kind="network", trainer={"epoch": 1, "history": history})
+    return path
+
+
+@pytest.mark.parametrize(("spread", "warns"), [(0.012, True), (0.09, False)])
+def test_validate_warns_on_a_near_constant_gbpm(tmp_path, capsys, spread, warns):
+    ckpt = _gbpm_with_spread(tmp_path / "gbpm", spread)
+    exp = tmp_path / "exp.toml"
+    exp.write_text(
+        f"""
+[experiment]
+name = "t"
+seeds = 1
+[world]
+name = "mujoco-outdoor"
+size_m = 40
+[[agents]]
+name = "map + DWA"
+local_model = "dwa"
+global_model = {{ name = "gbpm", checkpoint = "{ckpt}" }}
+global_planner = "grid-astar"
+selector = "corridor"
+tracker = "mpc"
+[[scenarios]]
+name = "easy"
+"""
+    )
+    assert main(["eval", "validate", str(exp)]) == 0
+    out = capsys.readouterr().out
+    assert ("warning: map + DWA global_model.checkpoint" in out and "val_spread 0.012, below 0.03" in out) == warns
