@@ -159,12 +159,15 @@ def _fmt(value: float, digits: int = 3, percent: bool = False) -> str:
 
 
 def summary_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per model: the mean over worlds of each figure, and the range of the main AUROC."""
+    """One row per model: the mean over worlds of each figure (route counts summed), and the range of the main
+    AUROC."""
     out = []
     for label in dict.fromkeys(r["model"] for r in rows):
         mine = [r for r in rows if r["model"] == label]
         keys = [k for k, v in mine[0].items() if isinstance(v, (int, float)) and k != "world_seed"]
         summary = {"model": label, "worlds": len(mine), **{k: _mean(mine, k) for k in keys}}
+        for k in ("routes_found", "routes_pairs"):  # counts add up over worlds
+            summary[k] = float(sum(r[k] for r in mine))
         aurocs = [r["auroc"] for r in mine if math.isfinite(r["auroc"])]
         summary["auroc_min"], summary["auroc_max"] = (min(aurocs), max(aurocs)) if aurocs else (math.nan, math.nan)
         out.append(summary)

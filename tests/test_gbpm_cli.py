@@ -1,5 +1,6 @@
 """`hybridnav gbpm predict`: outputs keep the georeference; bad input is one line, no traceback."""
 
+import csv
 import json
 
 import cv2
@@ -159,3 +160,33 @@ name = "easy"
     assert main(["eval", "validate", str(exp)]) == 0
     out = capsys.readouterr().out
     assert ("warning: map + DWA global_model.checkpoint" in out and "val_spread 0.012, below 0.03" in out) == warns
+
+
+def test_eval_map_scores_models_beside_the_truth_and_a_constant(tmp_path, capsys):
+    ckpt = _gbpm_with_spread(tmp_path / "gbpm", 0.09)
+    out = tmp_path / "map"
+    argv = ["eval", "map", "--models", f"mine={ckpt}", "constant", "--out", str(out), "--worlds", "1"]
+    assert main([*argv, "--world-seed", "5", "--size-m", "40", "--pairs", "4"]) == 0
+    rows = {r["model"]: r for r in csv.DictReader((out / "map_quality.csv").open())}
+    assert set(rows) == {"constant 0.5 (reference)", "mine", "constant", "ground-truth"}
+    assert (
+        float(rows["ground-truth"]["auroc"]) == 1.0 and float(rows["ground-truth"]["routes_untraversable_share"]) == 0
+    )
+    assert float(rows["constant"]["auroc"]) == 0.5 and float(rows["constant"]["spread_std"]) == 0.0
+    assert float(rows["mine"]["deep_mud_cells"]) >= 0 and (out / "pictures" / "world000005.png").is_file()
+    md = (out / "map_quality.md").read_text()
+    assert "| ground-truth | 1.000 [1.000–1.000] |" in md and f"mine: {ckpt}" in md
+
+
+@pytest.mark.parametrize(
+    ("models", "message"),
+    [
+        (["gbpm="], "--models 'gbpm=': write LABEL=CHECKPOINT"),
+        (["a=x", "a=y"], "--models: labels repeat"),
+        (["nosuch"], "nosuch"),
+    ],
+)
+def test_eval_map_bad_models_are_one_line(tmp_path, capsys, models, message):
+    assert main(["eval", "map", "--models", *models, "--out", str(tmp_path / "m"), "--worlds", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and message in err and not (tmp_path / "m").exists()
