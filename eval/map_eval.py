@@ -39,7 +39,7 @@ from hybridnav.types import PrivilegedInputs, RasterMap
 CONSTANT = "constant 0.5 (reference)"
 TRUTH = "ground-truth"
 # The classes the targets name, in the table's order; reeds and shallow mud are drivable.
-TABLE_CLASSES = ("deep mud", "buildings", "shrubs", "trunks", "banks", "reeds", "shallow mud")
+TABLE_CLASSES = ("deep mud", "buildings", "shrubs", "trunks", "banks", "walls and fence", "reeds", "shallow mud")
 
 
 @dataclass(frozen=True)
@@ -183,11 +183,11 @@ def write_map_report(
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    header = ["model", "AUROC [min–max]", *(f"{c} AUROC" for c in TABLE_CLASSES[:5]), "ECE", "spread (std)"]
+    header = ["model", "AUROC [min–max]", *(f"{c} AUROC" for c in TABLE_CLASSES[:6]), "ECE", "spread (std)"]
     header += ["route on untraversable", "routes touching", "length / true route", "routes found"]
     table = []
     for s in summary_rows(rows):
-        cls = [_fmt(s.get(f"{c.replace(' ', '_')}_auroc", math.nan)) for c in TABLE_CLASSES[:5]]
+        cls = [_fmt(s.get(f"{c.replace(' ', '_')}_auroc", math.nan)) for c in TABLE_CLASSES[:6]]
         table.append(
             [
                 s["model"],

@@ -104,9 +104,9 @@ def route_pairs(
 
 
 def _class_shares(route: np.ndarray, classes: RasterMap) -> np.ndarray:
-    """Share of the route's length on each TerrainClass (off the map counts as a building: a wall)."""
+    """Share of the route's length on each TerrainClass (off the map counts as the boundary fence)."""
     pts = densify(route, classes.resolution / 4)
-    cls = classes.sample(pts, outside=float(TerrainClass.BUILDING)).astype(np.int64)
+    cls = classes.sample(pts, outside=float(TerrainClass.WALL)).astype(np.int64)
     return np.bincount(cls, minlength=len(TerrainClass)) / max(len(cls), 1)
 
 

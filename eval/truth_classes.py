@@ -2,9 +2,9 @@
 
 A map that scores well on average can still miss the one hazard that strands a robot, so map quality is
 reported per class. The classes follow the hazards' physics (docs/terrain.md): reeds and shallow mud slow
-the robot but can be driven; deep mud, banks beyond the climb limit, shrubs, trunks and buildings cannot.
-Banks and trunks under a crown cannot be seen from above at all, which is why they are kept apart rather
-than folded into one "untraversable" figure.
+the robot but can be driven; deep mud, banks beyond the climb limit, shrubs, trunks, buildings, walls and the
+boundary fence cannot. Banks and trunks under a crown cannot be seen from above at all, and walls and the fence
+are a cell or two thick, which is why each is kept apart rather than folded into one "untraversable" figure.
 """
 
 from __future__ import annotations
@@ -33,8 +33,9 @@ class TerrainClass(IntEnum):
     BANK = 4  # slope beyond the climb limit or a step it cannot climb
     SHRUB = 5
     TRUNK = 6
-    BUILDING = 7  # buildings, walls and the boundary fence
-    OTHER_LETHAL = 8  # lethal in the cost grid but none of the above (edges of inflated footprints)
+    BUILDING = 7
+    WALL = 8  # walls and the world's boundary fence: a cell or two thick, the fence on the map's edge
+    OTHER_LETHAL = 9  # lethal in the cost grid but none of the above (edges of inflated footprints)
 
 
 CLASS_NAMES = {
@@ -46,6 +47,7 @@ CLASS_NAMES = {
     TerrainClass.SHRUB: "shrubs",
     TerrainClass.TRUNK: "trunks",
     TerrainClass.BUILDING: "buildings",
+    TerrainClass.WALL: "walls and fence",
     TerrainClass.OTHER_LETHAL: "other lethal",
 }
 TRAVERSABLE_CLASSES = (TerrainClass.OPEN, TerrainClass.REEDS, TerrainClass.SHALLOW_MUD)
@@ -89,7 +91,9 @@ def terrain_classes(layout: Layout, hazards: RasterMap | None, cost: RasterMap) 
         out[hazards.data == HAZARD_TERRAIN] = TerrainClass.BANK
     out[_footprints(layout, cost, bushes=layout.bushes)] = TerrainClass.SHRUB
     out[_footprints(layout, cost, trees=layout.trees)] = TerrainClass.TRUNK
-    out[_footprints(layout, cost, blocks=layout.blocks)] = TerrainClass.BUILDING
+    buildings = tuple(b for b in layout.blocks if b.kind == "building")
+    out[_footprints(layout, cost, blocks=tuple(b for b in layout.blocks if b.kind != "building"))] = TerrainClass.WALL
+    out[_footprints(layout, cost, blocks=buildings)] = TerrainClass.BUILDING
     lethal = np.asarray(cost.data) >= LETHAL_COST
     out[lethal & np.isin(out, TRAVERSABLE_CLASSES)] = TerrainClass.OTHER_LETHAL
     out[~lethal & ~np.isin(out, TRAVERSABLE_CLASSES)] = TerrainClass.OPEN
