@@ -288,5 +288,5 @@ def test_a_robots_own_gnss_tracks_label_its_own_overhead_image(tmp_path):
     out = tmp_path / "gbpm"
     argv = ["train", "gbpm", "--data", str(tmp_path / "data"), "--overhead", str(tmp_path / "site.png")]
     assert main([*argv, "--out", str(out), "--profile", "tiny", "--epochs", "1"]) == 0
-    assert json.loads((out / "map_worlds.json").read_text()) == {"train": [], "val": []}
+    assert json.loads((out / "map_worlds.json").read_text()) == {"train": [], "val": [], "map_routes": []}
     assert main(["train", "lbpm", "--data", str(tmp_path / "data"), "--overhead", "x.png", "--out", str(out)]) == 2

@@ -184,7 +184,8 @@ def run_list(args: argparse.Namespace) -> int:
                 f"{e['bytes'] / 1e6:.2f}",
             ]
         )
-    header = ["reference", "model", "epoch (chosen on)", "validation far/close", "Table I far/close", "sha256", "MB"]
+    header = ["reference", "model", "epoch (chosen on)", "validation (far/close, GBPM: AUROC)", "Table I far/close"]
+    header += ["sha256", "MB"]
     print("\n".join(markdown_table(header, rows)))
     commits = {e["source"]["commit"] for e in doc["checkpoints"].values()}
     print(f"\nfrom the cpu plan at commit {', '.join(sorted(str(c) for c in commits))}; retrain: `{doc['retrain']}`")

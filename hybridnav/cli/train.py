@@ -198,7 +198,7 @@ def _train(args: argparse.Namespace) -> int:
     if args.model == "gbpm":
         if args.dataset:
             raise HybridnavError("--dataset applies to local models; gbpm reads the generated worlds in --data")
-        from hybridnav.data.coverage_worlds import write_map_worlds
+        from hybridnav.data.coverage_worlds import route_settings, write_map_worlds
         from hybridnav.data.gbpm_tiles import GBPMTiles
         from hybridnav.models.gbpm import GBPM, evaluate
 
@@ -211,7 +211,7 @@ def _train(args: argparse.Namespace) -> int:
             data: Any = GBPMTiles.from_worlds(load_gnss_coverage(args.data, overhead), **profile.data_kwargs("gbpm"))
         else:
             data = GBPMTiles(args.data, **profile.data_kwargs("gbpm"))
-        write_map_worlds(Path(args.out), data.worlds)
+        write_map_worlds(Path(args.out), data.worlds, [] if args.overhead else route_settings(args.data))
         kind, select = "network", Selection("val_auroc", higher_is_better=True)
     else:
         model, data = _local(args, profile)

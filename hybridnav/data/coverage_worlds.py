@@ -310,10 +310,21 @@ def load_gnss_coverage(data_dir: str | Path, overhead: RasterMap, half_width: fl
 MAP_WORLDS = "map_worlds.json"  # in a GBPM training folder: the world seeds it trained and was chosen on
 
 
-def write_map_worlds(out: Path, worlds: Sequence[CoverageWorld]) -> None:
-    """{"train": [...], "val": [...]} world seeds beside a GBPM checkpoint, for its provenance: GBPM's worlds
-    are not the local models' split (route-only worlds train it, test worlds never reach it)."""
-    sides: dict[str, list[int]] = {"train": [], "val": []}
+def route_settings(data_dir: str | Path) -> list[dict[str, Any]]:
+    """The distinct settings the data directory's map routes were driven with ([] without map routes)."""
+    seen: list[dict[str, Any]] = []
+    for path in sorted((Path(data_dir) / ROUTES_DIR).glob("world*.npz")) if Path(data_dir).is_dir() else []:
+        config = read_routes(path)[0].get("config")
+        if config not in seen:
+            seen.append(config)
+    return seen
+
+
+def write_map_worlds(out: Path, worlds: Sequence[CoverageWorld], routes: list[dict[str, Any]]) -> None:
+    """{"train": [...], "val": [...], "map_routes": [...]} beside a GBPM checkpoint, for its provenance: GBPM's
+    worlds are not the local models' split (route-only worlds train it, test worlds never reach it), and its
+    label depends on how the routes were driven."""
+    sides: dict[str, Any] = {"train": [], "val": [], "map_routes": routes}
     for w in worlds:
         match = re.search(r"world(\d+)$", w.name)
         if match:

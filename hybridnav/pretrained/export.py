@@ -78,6 +78,12 @@ def _gbpm_worlds(run: Path) -> dict[str, list[int]]:
     return {"train": sorted(sides.get("train", [])), "val": sorted(sides.get("val", [])), "test": []}
 
 
+def _gbpm_recipe(run: Path, recipe: dict[str, Any]) -> dict[str, Any]:
+    """The data recipe plus how GBPM's map routes were driven (map_worlds.json)."""
+    sides = _json(run / "gbpm" / "map_worlds.json", "retrain GBPM with this version (`hybridnav train gbpm`)")
+    return {**recipe, "map_routes": sides.get("map_routes", [])}
+
+
 def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     """Write `ckpt` as a shipped checkpoint directory `dest`: its weights (fp16 on request), config.json
     with the new hash and the retrain command, and the trainer facts provenance reads. Returns config.json."""
@@ -159,7 +165,10 @@ def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dic
                 "selection": trainer.get("selection"),
             },
             "trained_with": meta.get("trained_with"),
-            "data": {"recipe": recipe, "world_seeds": map_worlds if model == "gbpm" else worlds},
+            "data": {
+                "recipe": _gbpm_recipe(run, recipe) if model == "gbpm" else recipe,
+                "world_seeds": map_worlds if model == "gbpm" else worlds,
+            },
             "figures": {
                 "validation": {k: v for k, v in chosen.items() if k.startswith("val_")},
                 "table1": _figures(table1.get(meta["name"])) if meta["kind"] == "local_model" else None,
