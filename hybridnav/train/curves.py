@@ -18,7 +18,9 @@ from hybridnav.data.files import atomic_write
 
 CSV_NAME, PNG_NAME, RRD_NAME = "curves.csv", "curves.png", "curves.rrd"
 # Per-epoch metrics that are not losses: shares in [0, 1] and errors in their own units, each in a panel.
-_SHARE_PREFIXES = ("val_le", "val_far_close", "val_spearman", "val_iou", "val_auc")
+_SHARE_PREFIXES = ("val_le", "val_far_close", "val_spearman", "val_iou", "val_auc", "val_auroc", "val_spread")
+# GBPM's mean probability on driven and undriven cells (hybridnav.models.gbpm): shares, not losses.
+_SHARE_PREFIXES += ("train_fg_prob", "train_bg_prob", "val_fg_prob", "val_bg_prob")
 _ERROR_PREFIXES = ("val_mae",)
 _METRIC_PREFIXES = _SHARE_PREFIXES + _ERROR_PREFIXES
 
@@ -82,7 +84,7 @@ def _write_png(
     epochs = [row.get("epoch") for row in history]
     for ax, group, label in (
         (axes[0], losses, "loss (log scale)"),
-        (axes[1], shares, "validation share (0–1)"),
+        (axes[1], shares, "share or probability (0–1)"),
         (axes[2], errors, "validation error (steps)"),
     ):
         for key in group:
