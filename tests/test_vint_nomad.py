@@ -342,7 +342,8 @@ def test_train_cli_and_table1_carry_vint_and_nomad(tmp_path) -> None:
         )
     models = [f"nomad={tmp_path / 'nomad'}", f"vint={tmp_path / 'vint'}"]
     assert main(["eval", "offline", "--data", str(data), "--models", *models, "--out", str(tmp_path / "t1")]) == 0
-    rows = [line for line in (tmp_path / "t1" / "table1.md").read_text().splitlines() if line.startswith("| ")]
+    table1 = (tmp_path / "t1" / "table1.md").read_text().split("## Actions")[0]  # the actions table follows
+    rows = [line for line in table1.splitlines() if line.startswith("| ")]
     labels = [row.split("|")[1].strip() for row in rows[1:] if not row.startswith("| ---")]
     assert labels[:2] == ["vint", "nomad"], labels
     assert all(row.rstrip(" |").endswith("—") for row in rows if row.split("|")[1].strip() in ("vint", "nomad"))
