@@ -82,6 +82,8 @@ def test_export_writes_each_checkpoint_with_where_it_came_from(fake_run: Path, s
     assert lbpm["data"]["recipe"]["world_generator"] == world_generator()
     assert lbpm["trained_with"]["world_generator"] == world_generator()
     assert doc["checkpoints"]["gbpm"]["figures"]["table1"] is None  # Table I scores local models only
+    shipped_trainer = json.loads((shipped / "gbpm" / "trainer.json").read_text())
+    assert shipped_trainer["history"] == [{"epoch": 1, "val_auroc": 0.7, "val_spread": 0.08}]  # the kept epoch only
     # GBPM's own worlds: route-only worlds trained it, and the split's test worlds never reached it
     assert doc["checkpoints"]["gbpm"]["data"]["world_seeds"] == {"train": [0, 12, 13], "val": [1], "test": []}
     assert not (shipped / "lbpm" / "optimizer.pt").exists()  # the optimiser state stays behind

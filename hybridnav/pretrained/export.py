@@ -98,7 +98,10 @@ def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     meta = {**meta, "weights_sha256": file_sha256(tmp / WEIGHTS), "retrain": RETRAIN}
     meta["weights_dtype"] = "float16" if fp16 else "float32"
     (tmp / CONFIG).write_text(json.dumps(meta, indent=2, sort_keys=True), encoding="utf-8")
-    trainer = {k: v for k, v in trainer_info(ckpt).items() if k in _TRAINER_KEYS}
+    info = trainer_info(ckpt)
+    trainer = {k: v for k, v in info.items() if k in _TRAINER_KEYS}
+    # The kept epoch's own record, so checks that read its figures (the near-constant map guard) work shipped.
+    trainer["history"] = [h for h in info.get("history", []) if h.get("epoch") == info.get("epoch")]
     (tmp / TRAINER).write_text(json.dumps(trainer, indent=2, sort_keys=True), encoding="utf-8")
     shutil.rmtree(dest, ignore_errors=True)
     os.replace(tmp, dest)
