@@ -219,6 +219,11 @@ def parse_models(specs: Sequence[str]) -> dict[str, list[Path]]:
     models: dict[str, list[Path]] = {}
     for spec in specs:
         label, sep, path = spec.partition("=")
+        if not sep and not Path(spec).exists():
+            raise HybridnavError(
+                f"--models '{spec}': no such checkpoint folder; write NAME=CHECKPOINT_DIR (e.g. gnm=runs/gnm), or the "
+                "path of a `hybridnav train` output"
+            )
         if not sep:
             label, path = read_config(spec)["name"], spec
         if not label or not path:

@@ -199,6 +199,16 @@ def cli_cases(tmp: Path, blocker: Path) -> list[tuple[list[str], str]]:
             "--lr: must be > 0",
         ),
         (["world", "render", "--out", str(blocker)], in_way),
+        (["bench", "planners", "--out", str(tmp / "b"), "--time-budgets", "1,,2"], "'1,,2': an entry is empty"),
+        (
+            ["eval", "offline", "--data", str(tmp), "--models", "lbpm", "--out", str(tmp / "t1")],
+            "--models 'lbpm': no such checkpoint folder; write NAME=CHECKPOINT_DIR",
+        ),
+        (
+            ["data", "generate", "--out", str(tmp / "d"), "--worlds", "1", "--steps", "2"]
+            + ["--explore-param", "goal_min=10", "--explore-param", "goal_max=2"],
+            "goal_min=10, goal_max=2: need 0 < goal_min ≤ goal_max",
+        ),
     ]
 
 

@@ -13,12 +13,15 @@ from hybridnav.outputs import check_output_dir
 
 
 def _budgets(text: str) -> list[float]:
+    """Comma-separated seconds; an empty entry ("1,,2") is refused rather than dropped, since it is a typo."""
+    fix = f"--time-budgets: expected comma-separated seconds such as 0.25,0.5,1,2, got {text!r}"
+    parts = [b.strip() for b in text.split(",")]
+    if not all(parts):
+        raise HybridnavError(f"{fix}: an entry is empty")
     try:
-        return [float(b) for b in text.split(",") if b.strip()]
+        return [float(b) for b in parts]
     except ValueError:
-        raise HybridnavError(
-            f"--time-budgets: expected comma-separated seconds such as 0.25,0.5,1,2, got {text!r}"
-        ) from None
+        raise HybridnavError(fix) from None
 
 
 def run_planners(args: argparse.Namespace) -> int:

@@ -32,6 +32,12 @@ def run_generate(args: argparse.Namespace) -> int:
         world_params=params,
         explore_params=dict(args.explore_param or []),
     )
+    explore = cfg.explore_config()  # unknown or non-numeric settings: one line, before any world is built
+    if not 0.0 < explore.goal_min <= explore.goal_max:
+        raise HybridnavError(
+            f"--explore-param goal_min={explore.goal_min:g}, goal_max={explore.goal_max:g}: need 0 < goal_min ≤ "
+            "goal_max (metres to the explorer's goals)"
+        )
     manifest = generate(cfg, lambda ws: create("world", args.world, world_seed=ws, **params))
     files = sum(len(w["files"]) for w in manifest["worlds"])
     print(
