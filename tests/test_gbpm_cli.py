@@ -98,6 +98,9 @@ def test_predict_with_explicit_grid_flags(tmp_path, checkpoint):
     "case, message",
     [
         ("garbage", "not a readable image"),
+        ("one-pixel", "1×1 px; an overhead map needs sides of at least 16 px"),
+        ("grey", "a greyscale image; overhead maps are RGB"),
+        ("16-bit", "a uint16 image; overhead maps are 8-bit RGB"),
         ("no-georef", "no georeference"),
         ("half-flags", "go together"),
         ("no-checkpoint", "no such directory"),
@@ -108,6 +111,12 @@ def test_predict_errors_are_one_line(tmp_path, checkpoint, capsys, case, message
     png = _map(tmp_path, with_sidecar=case != "no-georef")
     if case == "garbage":
         png.write_bytes(b"\x89PNG truncated")
+    elif case == "one-pixel":
+        cv2.imwrite(str(png), np.zeros((1, 1, 3), np.uint8))
+    elif case == "grey":
+        cv2.imwrite(str(png), np.zeros((64, 64), np.uint8))
+    elif case == "16-bit":
+        cv2.imwrite(str(png), np.zeros((64, 64, 3), np.uint16))
     args = [
         "gbpm",
         "predict",

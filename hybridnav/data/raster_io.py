@@ -57,11 +57,27 @@ def read_grid_json(path: Path) -> tuple[dict[str, Any], float, float, float, Geo
     return meta, values[0], values[1], values[2], georef
 
 
+MIN_IMAGE_PX = 16  # a side below this holds no terrain a map could learn or show
+MAX_IMAGE_PIXELS = 64_000_000  # 8000 × 8000: about 0.8 GB as float RGB, before any tile is run
+
+
 def read_rgb(path: Path) -> np.ndarray:
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
+    """An overhead image as (H, W, 3) uint8 RGB, refused in one line when it is not 8-bit colour or is too small
+    or too large to be a map: a grey or 16-bit image converted silently would be a different input."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
         raise HybridnavError(f"{path}: not a readable image (truncated or not PNG/JPEG); pass an RGB overhead image")
-    return np.ascontiguousarray(bgr[:, :, ::-1])
+    if image.dtype != np.uint8:
+        raise HybridnavError(f"{path}: a {image.dtype} image; overhead maps are 8-bit RGB, convert it to 8 bits")
+    if image.ndim == 2 or image.shape[2] not in (3, 4):
+        raise HybridnavError(f"{path}: a greyscale image; overhead maps are RGB, GBPM reads colour")
+    h, w = image.shape[:2]
+    if min(h, w) < MIN_IMAGE_PX or h * w > MAX_IMAGE_PIXELS:
+        raise HybridnavError(
+            f"{path}: {w}×{h} px; an overhead map needs sides of at least {MIN_IMAGE_PX} px and at most "
+            f"{MAX_IMAGE_PIXELS:,} pixels: crop or downsample it"
+        )
+    return np.ascontiguousarray(image[:, :, 2::-1])
 
 
 def write_raster_png(path: Path, raster: RasterMap, extra: dict[str, Any]) -> None:
