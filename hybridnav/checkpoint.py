@@ -374,3 +374,8 @@ def trainer_info(path: str | Path) -> dict[str, Any]:
     if not (ckpt / TRAINER).is_file():
         return {}
     return _read_json(ckpt / TRAINER, "retrain into a fresh --out directory")
+
+
+def kept_epoch_record(info: dict[str, Any]) -> dict[str, Any]:
+    """The kept epoch's own history record from a trainer_info() dict ({} when it has none)."""
+    return next((h for h in info.get("history", []) if h.get("epoch") == info.get("epoch")), {})

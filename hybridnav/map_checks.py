@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from hybridnav.checkpoint import trainer_info
+from hybridnav.checkpoint import kept_epoch_record, trainer_info
 
 # Below this standard deviation of p over the validation worlds a map is near-constant: it cannot rank one
 # cell above another for a planner. The GBPM shipped on 2026-12-23 had 0.019 (a constant with noise, AUROC
@@ -27,9 +27,7 @@ def near_constant(spread: float | None) -> bool:
 def constant_map_problem(checkpoint: str | Path) -> str | None:
     """One line when a GBPM checkpoint's kept epoch is a near-constant map (or says nothing of its spread), else
     None: the warning of training, `eval validate` and `pretrained check`, and the refusal of `pretrained export`."""
-    info = trainer_info(checkpoint)
-    chosen = next((h for h in info.get("history", []) if h.get("epoch") == info.get("epoch")), {})
-    spread = chosen.get("val_spread")
+    spread = kept_epoch_record(trainer_info(checkpoint)).get("val_spread")
     if not near_constant(spread):
         return None
     what = "records no val_spread (trained before it was logged)" if spread is None else f"has val_spread {spread:.3f}"

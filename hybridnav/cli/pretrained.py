@@ -61,17 +61,14 @@ MAP_CHECK_TOLERANCE = 0.01  # AUROC; the same weights on the same worlds agree t
 def check_map(terrain: str) -> dict[str, float]:
     """The shipped GBPM's mean AUROC and spread against the truth on MAP_CHECK_WORLDS."""
     from hybridnav.costmap import CostTransform
-    from hybridnav.eval.map_eval import ModelSpec, score_maps
+    from hybridnav.eval.map_eval import ModelSpec, score_maps, summary_rows
     from hybridnav.pretrained import PREFIX
 
     spec = ModelSpec("gbpm", "gbpm", f"{PREFIX}gbpm")
     params = {"size_m": 120.0, "terrain": terrain}
-    rows = [r for r in score_maps([spec], list(MAP_CHECK_WORLDS), "mujoco-outdoor", params, 0, CostTransform(), 0)]
-    mine = [r for r in rows if r["model"] == "gbpm"]
-    return {
-        "auroc": round(sum(r["auroc"] for r in mine) / len(mine), 4),
-        "spread_std": round(sum(r["spread_std"] for r in mine) / len(mine), 4),
-    }
+    rows = score_maps([spec], list(MAP_CHECK_WORLDS), "mujoco-outdoor", params, 0, CostTransform(), 0)
+    (mine,) = (r for r in summary_rows(rows) if r["model"] == "gbpm")
+    return {"auroc": round(mine["auroc"], 4), "spread_std": round(mine["spread_std"], 4)}
 
 
 def _local_models(doc: dict[str, Any]) -> list[str]:

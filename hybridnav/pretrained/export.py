@@ -21,7 +21,16 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
-from hybridnav.checkpoint import CONFIG, TRAINER, WEIGHTS, file_sha256, read_config, resolve, trainer_info
+from hybridnav.checkpoint import (
+    CONFIG,
+    TRAINER,
+    WEIGHTS,
+    file_sha256,
+    kept_epoch_record,
+    read_config,
+    resolve,
+    trainer_info,
+)
 from hybridnav.errors import HybridnavError
 from hybridnav.map_checks import constant_map_problem
 from hybridnav.pretrained import FORMAT, MANIFEST, PREFIX
@@ -71,17 +80,13 @@ def _world_seeds(names: list[str]) -> list[int]:
     return sorted({int(m.group(1)) for n in names if (m := _WORLD.search(n))})
 
 
-def _gbpm_worlds(run: Path) -> dict[str, list[int]]:
-    """GBPM's own worlds (map_worlds.json beside its checkpoint): route-only worlds train it and the split's test
-    worlds never reach it, so the local models' split would misstate them."""
+def _gbpm_data(run: Path, recipe: dict[str, Any]) -> dict[str, Any]:
+    """GBPM's manifest `data` from map_worlds.json beside its checkpoint: its own worlds (route-only worlds train
+    it and the split's test worlds never reach it, so the local models' split would misstate them) and the
+    recipe plus how its map routes were driven."""
     sides = _json(run / "gbpm" / "map_worlds.json", "retrain GBPM with this version (`hybridnav train gbpm`)")
-    return {"train": sorted(sides.get("train", [])), "val": sorted(sides.get("val", [])), "test": []}
-
-
-def _gbpm_recipe(run: Path, recipe: dict[str, Any]) -> dict[str, Any]:
-    """The data recipe plus how GBPM's map routes were driven (map_worlds.json)."""
-    sides = _json(run / "gbpm" / "map_worlds.json", "retrain GBPM with this version (`hybridnav train gbpm`)")
-    return {**recipe, "map_routes": sides.get("map_routes", [])}
+    worlds = {"train": sorted(sides.get("train", [])), "val": sorted(sides.get("val", [])), "test": []}
+    return {"recipe": {**recipe, "map_routes": sides.get("map_routes", [])}, "world_seeds": worlds}
 
 
 def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
@@ -101,7 +106,8 @@ def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     info = trainer_info(ckpt)
     trainer = {k: v for k, v in info.items() if k in _TRAINER_KEYS}
     # The kept epoch's own record, so checks that read its figures (the near-constant map guard) work shipped.
-    trainer["history"] = [h for h in info.get("history", []) if h.get("epoch") == info.get("epoch")]
+    kept = kept_epoch_record(info)
+    trainer["history"] = [kept] if kept else []
     (tmp / TRAINER).write_text(json.dumps(trainer, indent=2, sort_keys=True), encoding="utf-8")
     shutil.rmtree(dest, ignore_errors=True)
     os.replace(tmp, dest)
@@ -137,9 +143,9 @@ def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dic
         problem = constant_map_problem(run / "gbpm")
         if problem:
             raise HybridnavError(f"pretrained export refuses it: {problem}")
-    map_worlds = _gbpm_worlds(run) if "gbpm" in found else {}
     recipe = {k: data[k] for k in ("seed", "steps", "world", "world_params", "trajectories_per_world") if k in data}
     recipe.update({k: data[k] for k in ("explore_params", "world_generator") if k in data})
+    gbpm_data = _gbpm_data(run, recipe) if "gbpm" in found else {}  # read before anything is written
     source = {"plan": "cpu", "run": str(run), "terrain": log.get("terrain")}
     worlds = {side: _world_seeds(split.get(side, [])) for side in ("train", "val", "test")}
     entries = {}
@@ -148,7 +154,7 @@ def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dic
         ckpt = resolve(run / model)
         trainer = trainer_info(ckpt)  # before the copy, which keeps only what provenance reads
         meta = copy_checkpoint(ckpt, dest / model, fp16)
-        chosen = next((h for h in trainer.get("history", []) if h.get("epoch") == trainer.get("epoch")), {})
+        chosen = kept_epoch_record(trainer)
         entries[model] = {
             "reference": f"{PREFIX}{model}",
             "kind": meta["kind"],
@@ -168,10 +174,7 @@ def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dic
                 "selection": trainer.get("selection"),
             },
             "trained_with": meta.get("trained_with"),
-            "data": {
-                "recipe": _gbpm_recipe(run, recipe) if model == "gbpm" else recipe,
-                "world_seeds": map_worlds if model == "gbpm" else worlds,
-            },
+            "data": gbpm_data if model == "gbpm" else {"recipe": recipe, "world_seeds": worlds},
             "figures": {
                 "validation": {k: v for k, v in chosen.items() if k.startswith("val_")},
                 "table1": _figures(table1.get(meta["name"])) if meta["kind"] == "local_model" else None,
