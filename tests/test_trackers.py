@@ -113,13 +113,17 @@ def test_pure_pursuit_follows_a_line_and_slows_on_curves():
 
 def test_pd_follows_a_line_and_matches_gnm_formula():
     pd = PDTracker(dt=0.25, v_max=1.0, omega_max=1.0)
-    # GNM's law on waypoint index 2 (robot frame = world frame here).
-    path = np.array([[0.0, 0.0], [0.1, 0.01], [0.2, 0.05], [0.3, 0.1]])
+    # GNM's law on the candidate's waypoint index 2, 0-based as navigate.py's --waypoint: the path starts at the
+    # robot, so that is vertex 3 (robot frame = world frame here).
+    path = np.array([[0.0, 0.0], [0.05, 0.0], [0.1, 0.01], [0.2, 0.05], [0.3, 0.1]])
     c = pd.command(np.zeros(3), np.zeros(2), path)
     assert c.v == pytest.approx(0.2 / 0.25) and c.omega == pytest.approx(math.atan(0.05 / 0.2) / 0.25)
     clipped = pd.command(np.zeros(3), np.zeros(2), 10 * path)
     assert clipped.v == 1.0 and clipped.omega == pytest.approx(math.atan(0.25) / 0.25)
-    # Closed loop on a line of waypoints 0.25 m apart (the target is 2 vertices past the nearest).
+    # The default limits are the training driver's (1.2 m/s, 1.2 rad/s), not the robot's 1.5 m/s.
+    fast = PDTracker().command(np.zeros(3), np.zeros(2), 10 * path)
+    assert fast.v == pytest.approx(1.2) and fast.omega == pytest.approx(1.0, abs=0.2)
+    # Closed loop on a line of waypoints 0.25 m apart (the target is 3 vertices past the nearest).
     cmds, errs, pose = drive(
         PDTracker(dt=0.25), np.column_stack([np.arange(0, 40, 0.25), np.zeros(160)]), (0.0, 0.3, 0.2), steps=120
     )
@@ -157,7 +161,7 @@ def test_mpc_keeps_its_bounds_when_the_path_jumps_every_decision(mpc):
 
 
 def test_pd_and_pure_pursuit_turn_on_the_spot_towards_a_target_behind():
-    behind = np.array([[-1.0, 0.5], [-2.0, 1.0], [-3.0, 1.5], [-4.0, 2.0]])
+    behind = np.array([[-1.0, 0.5], [-2.0, 1.0], [-3.0, 1.5], [-4.0, 2.0], [-5.0, 2.5]])
     pd = PDTracker(dt=0.25, omega_max=1.0).command(np.zeros(3), np.zeros(2), behind)
     pp = PurePursuitTracker(omega_max=1.0).command(np.zeros(3), np.zeros(2), behind)
     assert pd.v == 0.0 and pd.omega == 1.0  # left, towards +y

@@ -1,15 +1,21 @@
 """GNM's deployment controller: registry tracker `pd`.
 
-GNM (drive-any-robot) drives at 4 Hz towards its predicted waypoint index 2 with a proportional
-law: v = dx/DT, ω = arctan(dy/dx)/DT in the robot frame, v clipped to [0, v_max], ω to ±ω_max;
-a waypoint on the robot turns towards its heading, one straight to the side turns ±π/(2·DT).
-Adapted here to a world-frame path: the path is expressed in the robot frame and the target is
-the vertex `waypoint_index` after the vertex nearest the robot (at decision time that is the
-candidate's waypoint 2, as in GNM). One deviation: GNM's waypoints are always predicted ahead,
-but a world-frame path can lie behind the robot, where arctan(dy/dx) steers the wrong way, so a
-target behind makes the robot turn on the spot towards it, and a path's end behind it stops it. Meant for candidate
-waypoints spaced
-about one decision period apart, not for dense routes.
+visualnav-transformer's `deployment/src/navigate.py` hands its controller the predicted waypoint with
+0-based index `--waypoint` 2 (the third, 0.75 s ahead at 4 Hz), and `pd_controller.py` drives towards it
+with a proportional law: v = dx/DT, ω = arctan(dy/dx)/DT in the robot frame, DT the frame period, v
+clipped to [0, max_v], ω to ±max_w of the robot; a waypoint on the robot turns towards its heading, one
+straight to the side turns ±π/(2·DT). Because the target lies about three frame periods ahead, v = dx/DT
+asks for about three times the predicted speed, and the robot's own limit decides the speed: the published
+controller relies on that clip. Here the limits default to the ones the training data were driven with
+(the explorer's `max_speed` and `max_omega`, 1.2 m/s and 1.2 rad/s, hybridnav/data/explore.py), not the
+simulated robot's 1.5 m/s top speed, so a policy is not driven faster than anything it was trained on.
+
+Adapted to a world-frame path: the stack's path starts at the robot and continues with the candidate's
+waypoints, so the target is `waypoint_index` + 1 vertices after the vertex nearest the robot (at decision
+time, the candidate's waypoint `waypoint_index`, as in navigate.py). One deviation: GNM's waypoints are
+always predicted ahead, but a world-frame path can lie behind the robot, where arctan(dy/dx) steers the
+wrong way, so a target behind makes the robot turn on the spot towards it, and a path's end behind it stops
+it. Meant for candidate waypoints spaced about one decision period apart, not for dense routes.
 """
 
 from __future__ import annotations
@@ -31,8 +37,8 @@ class PDTracker(Tracker):
         self,
         dt: Positive = 0.25,
         waypoint_index: NonNegativeInt = 2,
-        v_max: Annotated[float, Range(gt=0.0, le=10.0)] = 1.5,
-        omega_max: Annotated[float, Range(gt=0.0, le=10.0)] = 1.0,
+        v_max: Annotated[float, Range(gt=0.0, le=10.0)] = 1.2,
+        omega_max: Annotated[float, Range(gt=0.0, le=10.0)] = 1.2,
         eps: Positive = 1e-8,
     ) -> None:
         self.dt = dt
@@ -57,7 +63,7 @@ class PDTracker(Tracker):
 
     def _command(self, pose: np.ndarray, path: np.ndarray) -> Command:
         nearest = int(np.argmin(np.linalg.norm(path - pose[:2], axis=1)))
-        i = min(nearest + self.waypoint_index, len(path) - 1)
+        i = min(nearest + 1 + self.waypoint_index, len(path) - 1)
         dx, dy = world_to_robot(path[i], pose)
         if abs(dx) < self.eps and abs(dy) < self.eps:
             if i == 0:
