@@ -43,8 +43,9 @@ def build_agent(spec: AgentSpec) -> Agent:
     local = build_local_planner(spec)
     global_model = spec.global_model.build() if spec.global_model else None
     global_planner = spec.global_planner.build() if spec.global_planner else None
+    topomap = spec.topomap if spec.topological_map else None
     stack = NavigationStack(
-        local, spec.selector.build(), spec.tracker.build(), global_model, global_planner, spec.stack
+        local, spec.selector.build(), spec.tracker.build(), global_model, global_planner, spec.stack, topomap
     )
     learned = isinstance(local, LearnedLocalModel)
     return Agent(spec, stack, random_init=spec.checkpoint is None and learned, learned=learned)

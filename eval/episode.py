@@ -20,19 +20,22 @@ import traceback
 from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from typing import Any
 
 import cv2
 import numpy as np
 
+from hybridnav.errors import HybridnavError
 from hybridnav.eval.agent import Agent, build_agent
 from hybridnav.eval.experiment import import_plugins
 from hybridnav.eval.metrics import episode_metrics, failure_reason
 from hybridnav.eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
 from hybridnav.eval.specs import AgentSpec, EpisodeTask, ScenarioSpec
+from hybridnav.eval.traversal import traversal_poses, traversal_views
 from hybridnav.gl import choose_gl_backend
 from hybridnav.interfaces import World
-from hybridnav.nav.stack import Mission, Robot
+from hybridnav.nav.stack import Mission, NavigationStack, Robot
 from hybridnav.seeding import seed_everything
 from hybridnav.types import PrivilegedInputs, Route
 
@@ -65,12 +68,13 @@ def run_episode(
     when one of its components asks for them (an oracle global model)."""
     stack = agent.stack
     images = goal_views(world, plan, reset_seed) if agent.spec.goal_image else None
+    nodes = topological_nodes(world, agent, plan, reset_seed)
     obs, info = world.reset(seed=reset_seed, options={"start": tuple(float(v) for v in plan.start)})
     now = {"info": info}  # the latest step's truth, read by a PrivilegedObserver's true_pose
     stack.reset(
         obs,
         Robot(world.camera, world.georef, float(world.dt)),
-        Mission(plan.goals_latlon, scenario.waypoint_radius_m, images),
+        Mission(plan.goals_latlon, scenario.waypoint_radius_m, images, nodes),
         overhead=world.overhead_map() if stack.needs_overhead else None,
         privileged=PrivilegedInputs(world.cost_grid(), true_pose=lambda: np.asarray(now["info"]["true_pose"]))
         if stack.needs_privileged
@@ -151,9 +155,35 @@ def run_episode(
             "learned_local_model": bool(agent.learned),
             # what "auto" resolved to: floats, and so chaotic episodes, depend on it
             "local_runtime": stack.local_runtime,
+            **topological_metrics(stack, plan, pose),
         }
     )
     return metrics, traj
+
+
+def topological_nodes(world: World, agent: Agent, plan: EpisodePlan, reset_seed: int) -> list[np.ndarray] | None:
+    """The traversal's node images for a topological agent (None for the others)."""
+    if not agent.spec.topological_map:
+        return None
+    if plan.traversal is None:
+        raise HybridnavError(
+            f"agent '{agent.spec.name}' follows a topological map but the episode has no traversal; "
+            "set traversal = true in the scenario"
+        )
+    return traversal_views(world, plan.traversal, reset_seed)
+
+
+def topological_metrics(stack: NavigationStack, plan: EpisodePlan, true_pose: np.ndarray) -> dict[str, Any]:
+    """Where a topological agent ended on its map: the node it last localised to, and the node nearest its true
+    final position (localisation against the truth), of how many."""
+    if stack.topomap is None or plan.traversal is None:
+        return {}
+    nearest = int(np.argmin(np.linalg.norm(plan.traversal[:, :2] - true_pose[:2], axis=1)))
+    return {
+        "topomap_nodes": len(plan.traversal),
+        "topomap_node": int(stack.topomap.node),
+        "topomap_true_node": nearest,
+    }
 
 
 ROUTE_POINTS = 60  # at most this many route vertices are stored, for the report's plots
@@ -297,6 +327,8 @@ def _run_task(task: EpisodeTask, result: dict[str, Any]) -> None:
     world, space = _world(task)
     agent = _agent(task.agent)
     plan = sample_episode(task.scenario, world, space, task.seed)
+    if task.agent.topological_map and task.scenario.traversal:
+        plan = replace(plan, traversal=traversal_poses(plan, task.scenario, world, space))
     seed_everything(derive_seed("run", task.agent.name, task.scenario.name, task.seed))
     recorder = None
     if task.record_path:

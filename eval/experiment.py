@@ -59,6 +59,7 @@ from hybridnav.eval.specs import COMPONENT_KEYS, DIFFICULTY_BANDS, AgentSpec, Ep
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.nav.config import STACK_KEYS, StackConfig
 from hybridnav.nav.runtime import onnxruntime_problem, runtime_refusal
+from hybridnav.nav.topomap import TopomapConfig
 from hybridnav.precision import check_bf16
 from hybridnav.registry import get
 from hybridnav.schema import Range, Schema, check_params, checked, schema_of
@@ -208,13 +209,17 @@ class ExperimentFile:
 
 
 def agent_schema() -> Schema:
-    """An [[agents]] table's keys: AgentSpec's own (components as names or tables) and StackConfig's."""
-    own = schema_of(AgentSpec).without("stack", "checkpoint", "checkpoint_pool")
+    """An [[agents]] table's keys: AgentSpec's own (components as names or tables), StackConfig's and
+    TopomapConfig's."""
+    own = schema_of(AgentSpec).without("stack", "topomap", "checkpoint", "checkpoint_pool")
     keys = {
         name: replace(key, type=str | dict[str, Any]) if name in COMPONENT_KEYS else key
         for name, key in own.keys.items()
     }
-    return Schema({**keys, **schema_of(StackConfig).keys})
+    return Schema({**keys, **schema_of(StackConfig).keys, **schema_of(TopomapConfig).keys})
+
+
+TOPOMAP_KEYS = tuple(schema_of(TopomapConfig).keys)
 
 
 def import_plugins(plugins: tuple[str, ...] | list[str]) -> None:
@@ -271,8 +276,17 @@ def _agent(table: Any, where: str, base: Path) -> AgentSpec:
         if key in table
     }
     _check_weights(specs["local_model"].name, checkpoint, bool(table.get("random_init")), where)
-    rest = {k: v for k, v in table.items() if k not in COMPONENT_KEYS and k not in STACK_KEYS}
+    rest = {k: v for k, v in table.items() if k not in COMPONENT_KEYS and k not in STACK_KEYS + TOPOMAP_KEYS}
     try:
+        topomap = TopomapConfig(**{k: v for k, v in table.items() if k in TOPOMAP_KEYS})
+        if not table.get("topological_map"):
+            stray = [k for k in TOPOMAP_KEYS if k in table]
+            if stray:
+                raise HybridnavError(
+                    f"key '{stray[0]}' applies only with topological_map = true; set that or drop the key"
+                )
+        else:
+            check_takes_goal_image(specs["local_model"].name)
         stack = StackConfig(**{k: v for k, v in table.items() if k in STACK_KEYS})
         if stack.local_runtime == "onnxruntime":  # refused here, not in every worker an hour in
             name = specs["local_model"].name
@@ -287,7 +301,9 @@ def _agent(table: Any, where: str, base: Path) -> AgentSpec:
         glob = specs.get("global_model")
         if glob is not None and glob.params.get("bf16") is True:
             check_bf16(resolve_device(str(glob.params.get("device", "auto"))), "global_model: key 'bf16'")
-        return AgentSpec(checkpoint=checkpoint, checkpoint_pool=tuple(pool), stack=stack, **specs, **rest)
+        return AgentSpec(
+            checkpoint=checkpoint, checkpoint_pool=tuple(pool), stack=stack, topomap=topomap, **specs, **rest
+        )
     except HybridnavError as exc:
         raise HybridnavError(f"{where}: {exc}") from exc
 
@@ -296,6 +312,17 @@ def inputs_key(agent: AgentSpec, variant: AgentSpec) -> str:
     """check_inputs' key for one single-checkpoint variant of an agent: its name, and with a checkpoint pool
     the variant's checkpoint too."""
     return f"{agent.name} @ {variant.checkpoint}" if agent.checkpoint_pool else agent.name
+
+
+def check_takes_goal_image(name: str) -> None:
+    """A topological agent's local model must take images, goal images included: it is asked for every node. A
+    planner declares that it reads none with `image_size = None` on its class (LocalPlanner)."""
+    factory = get("local_model", name)
+    if isinstance(factory, type) and getattr(factory, "image_size", True) is None:
+        raise HybridnavError(
+            f"key 'topological_map' = true needs a local_model that takes a goal image, and '{name}' reads no "
+            "images (image_size = None); use an image-goal model (gnm, vint, nomad, your own) or drop topological_map"
+        )
 
 
 def _check_weights(name: str, checkpoint: str | None, random_init: bool, where: str) -> None:
@@ -362,6 +389,7 @@ def parse_experiment(doc: dict[str, Any], path: Path) -> Experiment:
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise HybridnavError(f"{path}: {label} names must be unique; repeated: {', '.join(sorted(dup))}")
+    check_traversals(agents, scenarios, path)
     return Experiment(
         head.name or path.stem,
         str(path),
@@ -374,3 +402,14 @@ def parse_experiment(doc: dict[str, Any], path: Path) -> Experiment:
         reference,
         float(head.episode_timeout_s),
     )
+
+
+def check_traversals(agents: tuple[AgentSpec, ...], scenarios: tuple[ScenarioSpec, ...], path: Path) -> None:
+    """Every agent runs every scenario, so a topological agent needs a traversal in all of them."""
+    for i, agent in enumerate(agents):
+        bare = next((s for s in scenarios if not s.traversal), None) if agent.topological_map else None
+        if bare is not None:
+            raise HybridnavError(
+                f"{path}: agents[{i}] '{agent.name}' has topological_map = true but scenario '{bare.name}' has no "
+                "traversal to follow; set traversal = true in that [[scenarios]] table or drop topological_map"
+            )

@@ -44,6 +44,7 @@ class EpisodePlan:
     goal_distance_m: float  # straight line start → final goal (Table II's bands)
     canopy_fraction: float = 0.0  # share of the route under tree canopy (route scenarios)
     difficulty: dict[str, float] = field(default_factory=dict)  # BARN-style measures (eval/difficulty.py)
+    traversal: np.ndarray | None = None  # (N, 3) node poses of a prior traversal, for topological agents
 
 
 class FreeSpace:

@@ -16,6 +16,7 @@ from hybridnav.errors import HybridnavError
 from hybridnav.eval.inputs import identity
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.stack import check_components
+from hybridnav.nav.topomap import TopomapConfig
 from hybridnav.schema import Fraction, NonNegative, Positive, Range, checked
 
 # Straight-line start→goal bands of the paper's single-target exploration (Table II), in metres.
@@ -26,6 +27,7 @@ SCENARIO_KINDS = ("exploration", "route")
 EPISODE_LIMIT = "simulated seconds; a longer episode takes hours of wall-clock time"
 TIME_LIMITS = ("fixed", "route")
 
+TRAVERSAL_KEYS = ("traversal", "traversal_dt_s", "traversal_speed_m_s")
 COMPONENT_KEYS = ("local_model", "global_model", "global_planner", "selector", "tracker")
 
 
@@ -53,16 +55,27 @@ class AgentSpec:
     """Route over the global model's cost map (needs a global_model)."""
     goal_image: bool = False
     """Give the local planner the camera view at each goal (GNM needs one)."""
+    topological_map: bool = False
+    """Follow each episode's prior traversal as a topological map, as visualnav deploys GNM, ViNT and NoMaD: the
+    local planner is asked for every node image near where it last localised the robot, and drives to the next
+    node (hybridnav/nav/topomap.py). Needs a local planner that takes goal images and scenarios with
+    `traversal = true`."""
     random_init: bool = False
     """Allow a learned local model (lbpm, gnm, viking) without a checkpoint, on untrained weights, on purpose
     (reports flag it); without it such an agent is refused. A checkpoint, when given, is loaded all the same."""
     stack: StackConfig = field(default_factory=StackConfig)
+    topomap: TopomapConfig = field(default_factory=TopomapConfig)
 
     def __post_init__(self) -> None:
         try:
             check_components(self.global_model, self.global_planner)
         except HybridnavError as exc:
             raise HybridnavError(f"agent '{self.name}': {exc}") from exc
+        if self.topological_map and self.goal_image:
+            raise HybridnavError(
+                f"agent '{self.name}': keys 'topological_map' and 'goal_image' exclude each other (a topological "
+                "map's goals are its node images); drop goal_image"
+            )
 
     def for_episode(self, index: int) -> AgentSpec:
         """The agent that runs the experiment's `index`-th seed: with a checkpoint pool, the one checkpoint
@@ -83,7 +96,9 @@ class AgentSpec:
             spec = getattr(self, key)
             d[key] = spec.to_dict() if spec is not None else None
         d["local_model"] = {**d["local_model"], **({"checkpoint": self.checkpoint} if self.checkpoint else {})}
-        return {**d, **asdict(self.stack), "goal_image": self.goal_image}
+        # The topological keys only when set, so an agent without them keeps the hash its stored episodes carry.
+        topo = {"topological_map": True, **asdict(self.topomap)} if self.topological_map else {}
+        return {**d, **asdict(self.stack), "goal_image": self.goal_image, **topo}
 
 
 @checked
@@ -134,6 +149,16 @@ class ScenarioSpec:
     """End the episode at its first collision."""
     world: dict[str, Any] = field(default_factory=dict)
     """World parameters overriding [world] in this scenario (degradation knobs such as gnss_noise_m)."""
+    traversal: bool = False
+    """Give each episode a prior traversal for agents with `topological_map = true`: the front camera's view every
+    traversal_dt_s along the route a driver takes from the start through every goal over the world's true cost
+    (the ceiling's map and the experiment's reference planner), rendered once per episode, the same for every
+    agent (hybridnav/eval/traversal.py). It changes nothing for other agents."""
+    traversal_dt_s: Annotated[float, Range(gt=0.0, le=60.0)] = 1.0
+    """Traversal: seconds of driving between two node images, visualnav's create_topomap.py --dt (docs/facts.md)."""
+    traversal_speed_m_s: Annotated[float, Range(gt=0.0, le=10.0)] = 1.2
+    """Traversal: the driver's speed on open ground, the generated training data's top speed
+    (hybridnav/data/explore.py); slow ground slows it by the world's speed factor, so nodes lie closer there."""
 
     def __post_init__(self) -> None:
         if self.kind not in SCENARIO_KINDS:
@@ -174,8 +199,14 @@ class ScenarioSpec:
         )
         return json.dumps({k: getattr(self, k) for k in keys}, sort_keys=True)
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+    def to_dict(self, traversal: bool | None = None) -> dict[str, Any]:
+        """Every key; the traversal keys only with `traversal` (default: when this scenario records one). An
+        agent that follows no traversal is not changed by them, so its episodes' hash leaves them out."""
+        d = asdict(self)
+        if not (self.traversal if traversal is None else traversal):
+            for key in TRAVERSAL_KEYS:
+                d.pop(key)
+        return d
 
 
 @dataclass(frozen=True)
@@ -211,7 +242,7 @@ class EpisodeTask:
         blob = json.dumps(
             {
                 "agent": agent,
-                "scenario": self.scenario.to_dict(),
+                "scenario": self.scenario.to_dict(traversal=self.agent.topological_map),
                 "world": self.world.to_dict(),
                 "reference_planner": self.reference_planner.to_dict() if self.reference_planner else None,
             },

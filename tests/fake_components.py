@@ -20,11 +20,13 @@ from hybridnav.interfaces import (
     GlobalModel,
     GlobalPlanner,
     LearnedLocalModel,
+    LocalPlanner,
     PrivilegedObserver,
     Selector,
     Tracker,
     World,
 )
+from hybridnav.nav.frames import image_tensor
 from hybridnav.registry import register
 from hybridnav.types import (
     CameraModel,
@@ -204,3 +206,34 @@ class Grid(GlobalPlanner):
         if self.fail:
             return Route.none("configured to fail")
         return self.exact.plan(cost, start, goal, time_budget)
+
+
+@register("local_model", "fake-place-oracle")
+class PlaceOracle(LocalPlanner):
+    """An image-goal model whose predicted temporal distance is honest: it knows where each image it was shown was
+    taken (a perfect place recogniser, `learn`), and predicts the steps from its odometry pose to the goal image's
+    place at `step_m` per 0.25 s step, with waypoints straight there. Tests of the topological-map protocol drive
+    it, so a failure is the protocol's, not a model's."""
+
+    image_width, image_height = 32, 24  # FakeWorld's camera
+    context_size = 0
+
+    def __init__(self, step_m: float = 0.3) -> None:
+        self.step_m = step_m
+        self.places: list[tuple[torch.Tensor, np.ndarray]] = []
+        self.asked: list[int] = []  # the place of every goal image asked about, in order
+
+    def learn(self, images: list[np.ndarray], poses: np.ndarray) -> None:
+        self.places = [(image_tensor(img, self.image_size), np.asarray(p[:2], float)) for img, p in zip(images, poses)]
+
+    def propose(self, decision: DecisionInput, num_candidates: int) -> Candidates:
+        gaps = [float((decision.goal - img).abs().sum()) for img, _ in self.places]
+        place = int(np.argmin(gaps))
+        self.asked.append(place)
+        goal = world_to_robot(self.places[place][1], np.asarray(decision.scene.pose, dtype=float))
+        reach = float(np.linalg.norm(goal))
+        heading = math.atan2(goal[1], goal[0])
+        s = np.minimum(self.step_m * np.arange(1, 6), reach)
+        wp = np.column_stack([s * math.cos(heading), s * math.sin(heading), np.full(5, math.cos(heading))])
+        wp = np.column_stack([wp, np.full(5, math.sin(heading))])[None]
+        return Candidates(wp, np.array([reach / self.step_m]), np.full((1, 2), np.nan))

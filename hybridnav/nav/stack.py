@@ -12,6 +12,10 @@ when the robot strays more than replan_distance_m from its route, when the targe
 estimate has moved more than GOAL_DRIFT_M from where the route was planned to (the first fixes
 are the noisiest, and a route to a goal 1.5 m off may end on the far side of a wall from the
 real one), or (while no route exists) every NO_ROUTE_RETRY_S.
+
+Built with a TopomapConfig, the stack follows the mission's prior traversal instead of one goal image: the
+local planner proposes once per node near where it last localised the robot (hybridnav.nav.topomap), and the
+stack stops once the model localises to the last node.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from hybridnav.nav.config import StackConfig
 from hybridnav.nav.frames import EPS, FrameHistory, image_tensor
 from hybridnav.nav.goals import GoalTracker
 from hybridnav.nav.runtime import DecisionRuntime
+from hybridnav.nav.topomap import TopologicalMap, TopomapConfig
 from hybridnav.types import (
     CameraModel,
     Candidates,
@@ -64,6 +69,8 @@ class Mission:
     goals_latlon: np.ndarray  # (M, 2) lat, lon
     waypoint_radius_m: float = 2.0  # an intermediate waypoint counts as reached this close (by the robot's estimate)
     goal_images: Sequence[np.ndarray] | None = None  # (H, W, 3) uint8 view at each goal: image-goal navigation
+    # (H, W, 3) uint8 node images of a prior traversal to the goal, in order: topological-map navigation
+    traversal: Sequence[np.ndarray] | None = None
 
 
 @dataclass
@@ -120,11 +127,13 @@ class NavigationStack:
         global_model: GlobalModel | None = None,
         global_planner: GlobalPlanner | None = None,
         config: StackConfig | None = None,
+        topomap: TopomapConfig | None = None,
     ) -> None:
         check_components(global_model, global_planner)
         self.local_planner, self.selector, self.tracker = local_planner, selector, tracker
         self.global_model, self.global_planner = global_model, global_planner
         self.config = config or StackConfig()
+        self.topomap_config = topomap  # set: follow the mission's traversal (hybridnav.nav.topomap)
         self.decision = DecisionRuntime(self.config, local_planner)
         self.local_runtime = self.decision.runtime
         size = local_planner.image_size
@@ -181,6 +190,7 @@ class NavigationStack:
         self.goal_images = None
         if mission.goal_images is not None and self.frames is not None:
             self.goal_images = [image_tensor(g, self.frames.size) for g in mission.goal_images]
+        self.topomap = self._topological_map(mission)
         self.decision_period = 1.0 / self.config.decision_hz
         self.control_period = max(1.0 / self.config.control_hz, float(robot.step_s))
         t0 = float(first.time)
@@ -204,6 +214,17 @@ class NavigationStack:
         self.first_route: Route | None = None  # the plan from the start: what a planner ablation compares
         if self.global_model is not None:
             self._global_map(overhead)
+
+    def _topological_map(self, mission: Mission) -> TopologicalMap | None:
+        if self.topomap_config is None:
+            return None
+        if self.frames is None or not mission.traversal:
+            raise HybridnavError(
+                f"topological-map navigation needs a local planner that takes images (got "
+                f"{type(self.local_planner).__name__}) and a mission with a traversal (Mission(traversal=[...])); "
+                "give both, or build the stack without topomap"
+            )
+        return TopologicalMap([image_tensor(n, self.frames.size) for n in mission.traversal], self.topomap_config)
 
     def _global_map(self, overhead: RasterMap | None) -> None:
         """The global model's probability map (the overhead map is static: once per episode) and its cost map."""
@@ -296,7 +317,19 @@ class NavigationStack:
             goal_image, goal_id = self.goal_images[target], (self.episode, "goal", target)
         return DecisionInput(current, context, goal_image, [*context_ids, current_id], goal_id, scene)
 
+    def _propose(self, decision: DecisionInput) -> Candidates:
+        k = self.config.num_candidates
+        with self.decision.running():
+            if self.topomap is None:
+                return self.local_planner.propose(decision, k)
+            episode = self.episode
+            return self.topomap.propose(
+                lambda d: self.local_planner.propose(d, k), decision, lambda i: (episode, "node", i)
+            )
+
     def _decide(self, obs: Observation) -> None:
+        if self.topomap is not None and self.topomap.at_goal:  # the model believes it has arrived: stays stopped
+            return
         pose = np.asarray(obs.pose, dtype=np.float64)
         goal = self.goals.update(pose, obs.gnss, float(obs.time))
         t = float(obs.time)
@@ -304,8 +337,7 @@ class NavigationStack:
             self._route(pose, goal, t)
         decision = self._decision_input(obs, pose, goal, t)
         start = time.perf_counter()
-        with self.decision.running():
-            candidates = self.local_planner.propose(decision, self.config.num_candidates)
+        candidates = self._propose(decision)
         mid = time.perf_counter()
         chosen = int(self.selector.select(candidates, SelectionContext(pose, goal, self.prob_map, self.route)))
         end = time.perf_counter()
@@ -320,3 +352,5 @@ class NavigationStack:
         self.path = np.vstack([pose[None, :2], robot_to_world(waypoints[:, :2], pose)])
         self.decision_count += 1
         self.last_decision = Decision(t, pose.copy(), goal.copy(), candidates, chosen, self.path)
+        if self.topomap is not None and self.topomap.at_goal:
+            self.path, self.command_now = None, Command(0.0, 0.0)

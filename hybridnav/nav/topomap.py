@@ -1,0 +1,100 @@
+"""Topological-map navigation: localise on a prior traversal by predicted temporal distance, as visualnav deploys
+GNM, ViNT and NoMaD (`deployment/src/navigate.py` of visualnav-transformer; settings in docs/facts.md).
+
+A prior traversal is a list of node images recorded at a fixed spacing along a route, the last one at the goal.
+At each decision the local model is asked, once per node image in a window around the last localised node,
+what it would do to reach that image; the node it predicts the smallest temporal distance to is where the robot
+is. If that distance is under the close threshold the robot is as good as there, and the subgoal is the next
+node; otherwise the localised node itself. The subgoal's candidates go on to the selector and the tracker.
+Localising to the last node means the model believes it is at the goal, and the robot stops there, as
+visualnav's controller does on `reached_goal`.
+
+Nothing here knows one model from another: any local planner that takes a goal image (`propose` with
+`DecisionInput.goal`) and predicts a temporal distance (`Candidates.distance`) navigates this way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Annotated, Any
+
+import numpy as np
+
+from hybridnav.schema import NonNegative, Range, checked
+from hybridnav.types import Candidates, DecisionInput
+
+
+@checked
+@dataclass(frozen=True)
+class TopomapConfig:
+    topomap_radius: Annotated[int, Range(ge=0, le=100, why="each node in the window costs one model call")] = 4
+    """Topological map: nodes behind the last localised node that localisation looks at (it looks one more
+    ahead), navigate.py's --radius (docs/facts.md)."""
+    topomap_close_threshold: NonNegative = 3.0
+    """Topological map: a predicted temporal distance (steps of 0.25 s) under which the localised node counts as
+    reached and the next node becomes the subgoal, navigate.py's --close-threshold (docs/facts.md)."""
+
+
+def node_distance(candidates: Candidates) -> float:
+    """The model's temporal distance to one node: the smallest finite one over its candidates (all candidates of
+    a goal-conditioned proposal share the goal), inf when it gives none."""
+    d = np.asarray(candidates.distance, dtype=np.float64).reshape(-1)
+    d = d[np.isfinite(d)]
+    return float(d.min()) if d.size else float("inf")
+
+
+def localise(distances: Sequence[float], start: int, previous: int, close_threshold: float) -> tuple[int, int]:
+    """(localised node, subgoal node) from the distances to the window's nodes start, start + 1, …
+
+    The localised node is the window's closest by predicted distance; the subgoal is the next one when that
+    distance is under the close threshold, never past the window's end (the window ends at the last node at the
+    latest). A window where the model gives no finite distance leaves the robot where it was localised."""
+    d = np.asarray(distances, dtype=np.float64)
+    if not np.isfinite(d).any():
+        return previous, previous
+    best = int(np.argmin(np.where(np.isfinite(d), d, np.inf)))
+    subgoal = min(best + int(d[best] < close_threshold), len(d) - 1)
+    return start + best, start + subgoal
+
+
+class TopologicalMap:
+    """One episode's traversal: the node images, and where the model last localised the robot on them."""
+
+    def __init__(self, nodes: Sequence[Any], config: TopomapConfig) -> None:
+        if not nodes:
+            raise ValueError("a topological map needs at least one node")
+        self.nodes, self.config = list(nodes), config
+        self.node = 0  # the last localised node; an episode starts at the traversal's start
+        self.subgoal = 0
+        self.localised: list[int] = []  # the localised node at every decision, for the episode's record
+
+    @property
+    def last(self) -> int:
+        return len(self.nodes) - 1
+
+    @property
+    def at_goal(self) -> bool:
+        """The model believes the robot is at the goal (localised to the last node)."""
+        return self.node == self.last
+
+    def window(self) -> range:
+        """The nodes localisation looks at: radius behind the last localised node to radius + 1 ahead."""
+        r = self.config.topomap_radius
+        return range(max(self.node - r, 0), min(self.node + r + 1, self.last) + 1)
+
+    def propose(
+        self,
+        propose: Callable[[DecisionInput], Candidates],
+        decision: DecisionInput,
+        goal_id: Callable[[int], Any],
+    ) -> Candidates:
+        """Localise with one proposal per node of the window (decision with that node as its goal image, named
+        goal_id(node) for caches) and return the subgoal's candidates."""
+        window = self.window()
+        proposals = [propose(replace(decision, goal=self.nodes[i], goal_id=goal_id(i))) for i in window]
+        self.node, self.subgoal = localise(
+            [node_distance(c) for c in proposals], window.start, self.node, self.config.topomap_close_threshold
+        )
+        self.localised.append(self.node)
+        return proposals[self.subgoal - window.start]
