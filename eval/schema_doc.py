@@ -28,6 +28,7 @@ from hybridnav.eval.experiment import (
 )
 from hybridnav.eval.table import markdown_table
 from hybridnav.nav.config import StackConfig
+from hybridnav.nav.topomap import TopomapConfig
 from hybridnav.registry import KINDS
 from hybridnav.schema import REQUIRED, Schema, schema_of
 
@@ -155,7 +156,7 @@ def plugin_reference() -> str:
 
 def experiment_reference() -> str:
     """The text of docs/experiments.md."""
-    agent_docs = {**attribute_docs(AgentSpec), **attribute_docs(StackConfig)}
+    agent_docs = {**attribute_docs(AgentSpec), **attribute_docs(StackConfig), **attribute_docs(TopomapConfig)}
     out = [
         "# Experiment files: every key",
         "",
@@ -192,7 +193,8 @@ def experiment_reference() -> str:
         "",
         "The components (" + ", ".join(f"`{k}`" for k in COMPONENT_KEYS) + ") are a registered name or a table",
         '`{ name = "...", parameter = value, ... }` with that component\'s parameters',
-        "([components](#components)); the other keys are the navigation stack's settings (StackConfig).",
+        "([components](#components)); the other keys are the navigation stack's settings (StackConfig) and, with",
+        "`topological_map = true`, its topological map's (TopomapConfig).",
         "",
         *key_table(agent_schema(), agent_docs),
         "",

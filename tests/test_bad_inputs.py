@@ -114,6 +114,31 @@ EXPERIMENT_CASES = [
     ("gnm-no-checkpoint", {"local": '{ name = "gnm", context_size = 2 }'}, "random_init = true to mean it"),
     ("seed-list-negative", {"experiment": "seeds = [3, -1]"}, "each ≥ 0"),
     (
+        "topological-without-traversal",
+        {"local": '{ name = "gnm", context_size = 2 }', "agent": "random_init = true\ntopological_map = true"},
+        "agents[0] 'a' has topological_map = true but scenario 'easy' has no traversal to follow; set traversal = true",
+    ),
+    (
+        "topological-model-without-images",
+        {"agent": "topological_map = true", "scenario": "traversal = true"},
+        "needs a local_model that takes a goal image, and 'arc-fan' reads no images",
+    ),
+    (
+        "topological-and-goal-image",
+        {
+            "local": '{ name = "gnm", context_size = 2 }',
+            "agent": "random_init = true\ntopological_map = true\ngoal_image = true",
+            "scenario": "traversal = true",
+        },
+        "keys 'topological_map' and 'goal_image' exclude each other",
+    ),
+    ("topomap-key-alone", {"agent": "topomap_radius = 2"}, "key 'topomap_radius' applies only with topological_map"),
+    (
+        "topomap-radius-range",
+        {"agent": "topological_map = true\ntopomap_radius = -1", "scenario": "traversal = true"},
+        "key 'topomap_radius' must be in [0, 100]",
+    ),
+    (
         "experiment-prefix-once",
         {"experiment": "seeds = [1, 1]"},
         "exp.toml: [experiment]: key 'seeds' must be a non-empty list of distinct ints",
@@ -136,6 +161,14 @@ def test_the_base_file_and_a_deliberately_untrained_model_are_valid(tmp_path: Pa
     assert run_cli(["eval", "validate", str(experiment(tmp_path))], capsys)[0] == 0
     untrained = experiment(tmp_path, local='{ name = "gnm", context_size = 2 }', agent="random_init = true")
     code, text = run_cli(["eval", "validate", str(untrained)], capsys)
+    assert code == 0 and "valid" in text
+    topological = experiment(
+        tmp_path,
+        local='{ name = "gnm", context_size = 2 }',
+        agent="random_init = true\ntopological_map = true\ntopomap_radius = 2",
+        scenario="traversal = true\ntraversal_dt_s = 0.5",
+    )
+    code, text = run_cli(["eval", "validate", str(topological)], capsys)
     assert code == 0 and "valid" in text
 
 

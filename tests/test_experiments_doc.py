@@ -9,6 +9,7 @@ from hybridnav.eval.experiment import ExperimentSettings, agent_schema
 from hybridnav.eval.schema_doc import attribute_docs, experiment_reference
 from hybridnav.eval.specs import AgentSpec, ScenarioSpec
 from hybridnav.nav.config import StackConfig
+from hybridnav.nav.topomap import TopomapConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "experiments.md"
@@ -21,9 +22,9 @@ def test_experiments_md_is_what_hybridnav_eval_keys_prints():
 
 
 def test_every_file_key_has_a_meaning():
-    for cls in (ExperimentSettings, ScenarioSpec, StackConfig):
+    for cls in (ExperimentSettings, ScenarioSpec, StackConfig, TopomapConfig):
         assert set(attribute_docs(cls)) == set(cls.__dataclass_fields__), cls
-    agent_docs = {**attribute_docs(AgentSpec), **attribute_docs(StackConfig)}
+    agent_docs = {**attribute_docs(AgentSpec), **attribute_docs(StackConfig), **attribute_docs(TopomapConfig)}
     assert set(agent_schema().keys) <= set(agent_docs)
 
 
