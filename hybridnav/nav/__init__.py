@@ -2,5 +2,6 @@
 
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.stack import Decision, Mission, NavigationStack, Robot
+from hybridnav.nav.topomap import TopomapConfig
 
-__all__ = ["Decision", "Mission", "NavigationStack", "Robot", "StackConfig"]
+__all__ = ["Decision", "Mission", "NavigationStack", "Robot", "StackConfig", "TopomapConfig"]
