@@ -155,7 +155,7 @@ def run_episode(
             "learned_local_model": bool(agent.learned),
             # what "auto" resolved to: floats, and so chaotic episodes, depend on it
             "local_runtime": stack.local_runtime,
-            **topological_metrics(stack, plan, pose),
+            **topological_metrics(stack, plan, traj),
         }
     )
     return metrics, traj
@@ -173,16 +173,25 @@ def topological_nodes(world: World, agent: Agent, plan: EpisodePlan, reset_seed:
     return traversal_views(world, plan.traversal, reset_seed)
 
 
-def topological_metrics(stack: NavigationStack, plan: EpisodePlan, true_pose: np.ndarray) -> dict[str, Any]:
-    """Where a topological agent ended on its map: the node it last localised to, and the node nearest its true
-    final position (localisation against the truth), of how many."""
+def topological_metrics(stack: NavigationStack, plan: EpisodePlan, traj: np.ndarray) -> dict[str, Any]:
+    """Localisation against the truth, for a topological agent: the node it last localised to and the node nearest
+    its true final position, of how many, and how many nodes off it was on average over its decisions (against
+    the node nearest its true position at each decision, traj's rows being (t, x, y, yaw))."""
     if stack.topomap is None or plan.traversal is None:
         return {}
-    nearest = int(np.argmin(np.linalg.norm(plan.traversal[:, :2] - true_pose[:2], axis=1)))
+    nodes = np.asarray(plan.traversal, dtype=np.float64)[:, :2]
+
+    def nearest(xy: np.ndarray) -> np.ndarray:
+        return np.argmin(np.linalg.norm(xy[:, None, :] - nodes[None], axis=-1), axis=1)
+
+    times, localised = np.array(stack.topomap.localised, dtype=np.float64).reshape(-1, 2).T
+    rows = np.clip(np.searchsorted(traj[:, 0], times - 1e-6), 0, len(traj) - 1)
+    error = np.abs(localised - nearest(traj[rows, 1:3]))
     return {
-        "topomap_nodes": len(plan.traversal),
+        "topomap_nodes": len(nodes),
         "topomap_node": int(stack.topomap.node),
-        "topomap_true_node": nearest,
+        "topomap_true_node": int(nearest(traj[-1:, 1:3])[0]),
+        "topomap_node_error": float(error.mean()) if error.size else float("nan"),
     }
 
 

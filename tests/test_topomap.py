@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import fake_components as fakes
 import numpy as np
 import pytest
@@ -14,6 +16,7 @@ from hybridnav.eval.episode import run_episode
 from hybridnav.eval.scenarios import FreeSpace, sample_episode
 from hybridnav.eval.specs import AgentSpec, ScenarioSpec
 from hybridnav.eval.traversal import driver_route, node_poses, traversal_poses, traversal_views
+from hybridnav.nav.frames import image_tensor
 from hybridnav.nav.topomap import TopologicalMap, TopomapConfig, localise
 from hybridnav.planners.grid import GridAStarPlanner
 from hybridnav.types import Candidates, DecisionInput
@@ -60,7 +63,7 @@ def test_the_window_spans_radius_behind_to_radius_plus_one_ahead_and_never_passe
     assert drive(topomap, 30.0) == [7, 8, 9, 10, 11]
     assert (topomap.node, topomap.subgoal) == (11, 11) and topomap.at_goal
     assert drive(topomap, 30.0) == [9, 10, 11]
-    assert topomap.localised == [0, 3, 3, 6, 9, 11, 11]
+    assert [node for _, node in topomap.localised] == [0, 3, 3, 6, 9, 11, 11]
 
 
 def test_a_model_that_sees_no_progress_stays_at_its_node() -> None:
@@ -89,6 +92,21 @@ def test_a_traversal_runs_from_the_start_to_the_goal_at_the_drivers_spacing() ->
     assert gaps[:-1].max() <= 1.2 + 1e-6 and np.median(gaps[:-1]) > 1.0  # 1 s at 1.2 m/s, shorter in turns
     assert 0.6 - 1e-6 <= gaps[-1] <= 1.8 + 1e-6  # the last tick is dropped within half a step of the goal
     assert np.isfinite(poses).all() and len(poses) >= 8
+
+
+class SlowStrip(fakes.FakeWorld):
+    """Ground at x > 0 slows the robot to half its speed."""
+
+    def speed_factor(self, xy: np.ndarray) -> np.ndarray:
+        return np.where(np.asarray(xy)[..., 0] > 0.0, 0.5, 1.0)
+
+
+def test_nodes_lie_closer_where_the_ground_slows_the_driver() -> None:
+    route = np.array([[-10.0, 0.0], [10.0, 0.0]])
+    poses = node_poses(route, SlowStrip(obstacles=0), 1.0, 1.2)
+    gaps = np.diff(poses[:, 0])
+    assert np.allclose(gaps[poses[1:, 0] < -0.1], 1.2) and np.allclose(gaps[poses[:-1, 0] > 0.1][:-1], 0.6)
+    assert np.allclose(poses[:, 2], 0.0) and poses[-1, 0] == 10.0
 
 
 def test_every_agent_gets_the_same_traversal_for_a_seed_and_another_seed_another() -> None:
@@ -125,26 +143,32 @@ def test_an_image_goal_model_driven_along_a_generated_traversal_advances_to_its_
     # A success radius the robot never enters, so the episode runs on until the model believes it has arrived.
     scenario = ScenarioSpec("topo", time_limit_s=40.0, success_radius_m=0.01, traversal=True)
     metrics, traj = run_episode(world, agent, plan, scenario, 0)
-    localised = agent.stack.topomap.localised
+    times, localised = zip(*agent.stack.topomap.localised)
     last = len(plan.traversal) - 1
+    assert list(times) == sorted(times) and times[0] == 0.0
     assert localised[-1] == last and metrics["topomap_node"] == last == metrics["topomap_nodes"] - 1
-    assert localised == sorted(localised) and len(set(localised)) > last // 2  # node by node, not in one jump
+    assert list(localised) == sorted(localised) and len(set(localised)) > last // 2  # node by node, not in a jump
+    assert metrics["topomap_node_error"] < 1.0  # an honest model is localised where the robot truly is
     assert max(oracle.asked) == last and agent.stack.path is None  # it stopped once it believed it had arrived
     assert metrics["topomap_true_node"] == last and np.linalg.norm(traj[-1, 1:3] - plan.goals[-1]) < 1.0
     assert metrics["collisions"] == 0
 
 
-def test_a_model_whose_distances_say_nothing_never_reaches_the_last_node() -> None:
-    """The drive above can fail: a model with a constant distance has no node closer than another."""
+def test_a_model_whose_distances_say_nothing_is_never_localised_past_the_first_node() -> None:
+    """The drive above can fail: a model with one distance for every node has no node closer than another. This
+    one's waypoints still lead to the goal, so the robot gets there while its localisation stays behind."""
     world, space, scenario, plan = episode()
     plan.traversal = traversal_poses(plan, scenario, world, space)
     agent = build_agent(topological_agent())
     oracle = agent.stack.local_planner
-    oracle.learn(traversal_views(world, plan.traversal, 0), plan.traversal)
-    honest = oracle.propose
-    oracle.propose = lambda d, k: Candidates(honest(d, k).waypoints, np.array([10.0]), np.full((1, 2), np.nan))
+    views = traversal_views(world, plan.traversal, 0)
+    oracle.learn(views, plan.traversal)
+    honest, goal = oracle.propose, image_tensor(views[-1], oracle.image_size)
+    oracle.propose = lambda d, k: Candidates(
+        honest(replace(d, goal=goal), k).waypoints, np.array([10.0]), np.full((1, 2), np.nan)
+    )
     metrics, _ = run_episode(world, agent, plan, ScenarioSpec("topo", time_limit_s=20.0, traversal=True), 0)
-    assert metrics["topomap_node"] == 0 and not metrics["success"]
+    assert metrics["topomap_node"] == 0 and metrics["topomap_node_error"] > 2.0 and metrics["topomap_true_node"] > 2
 
 
 def test_a_topological_stack_without_a_traversal_is_refused_in_one_line() -> None:

@@ -67,7 +67,7 @@ class TopologicalMap:
         self.nodes, self.config = list(nodes), config
         self.node = 0  # the last localised node; an episode starts at the traversal's start
         self.subgoal = 0
-        self.localised: list[int] = []  # the localised node at every decision, for the episode's record
+        self.localised: list[tuple[float, int]] = []  # (robot clock, localised node) per decision, for the record
 
     @property
     def last(self) -> int:
@@ -96,5 +96,5 @@ class TopologicalMap:
         self.node, self.subgoal = localise(
             [node_distance(c) for c in proposals], window.start, self.node, self.config.topomap_close_threshold
         )
-        self.localised.append(self.node)
+        self.localised.append((decision.scene.time if decision.scene is not None else float("nan"), self.node))
         return proposals[self.subgoal - window.start]
