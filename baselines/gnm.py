@@ -29,6 +29,7 @@ from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import (
+    DistanceHead,
     DistanceMean,
     DistanceStd,
     actions_from_raw,
@@ -38,7 +39,7 @@ from hybridnav.models.heads import (
     waypoint_targets,
 )
 from hybridnav.models.mobilenet import MobileNetEncoder
-from hybridnav.schema import Count, Fraction, ImageSize, Positive, Range, WidthMult, checked
+from hybridnav.schema import Count, Fraction, ImageSize, Positive, Range, WidthMult, checked, constructor_kwargs
 from hybridnav.types import Candidates, DecisionInput
 
 
@@ -63,11 +64,10 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         image_height: ImageSize = 96,
     ) -> None:
         super().__init__()
-        self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        self._config = constructor_kwargs(locals())
         self.context_size = context_size
         self.horizon = horizon
         self.alpha, self.distance_weight = alpha, distance_weight
-        self.distance_mean, self.distance_std = distance_mean, distance_std
         self.waypoint_spacing = waypoint_spacing
         self.image_width, self.image_height = image_width, image_height
         self.obs_encoder = MobileNetEncoder(context_size + 1, width_mult, last_channel)
@@ -82,7 +82,7 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         self.trunk = nn.Sequential(
             nn.Linear(obs_encoding_size + goal_encoding_size, 256), nn.ReLU(), nn.Linear(256, 32), nn.ReLU()
         )
-        self.distance_head = nn.Linear(32, 1)
+        self.distance_head = DistanceHead(32, distance_mean, distance_std)
         self.action_head = nn.Linear(32, horizon * 4)  # the MLP keeps PyTorch's default init, as published
 
     def config(self) -> dict[str, Any]:
@@ -100,9 +100,7 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         obs = self.compress_obs(self.obs_encoder(obs_stack))
         goal_feat = self.compress_goal(self.goal_encoder(torch.cat([obs_stack, goal], dim=1)))
         z = self.trunk(torch.cat([obs, goal_feat], dim=1))
-        return (self.distance_mean + self.distance_std * self.distance_head(z).squeeze(-1)), actions_from_raw(
-            self.action_head(z), self.horizon
-        )
+        return self.distance_head(z), actions_from_raw(self.action_head(z), self.horizon)
 
     def _inputs(self, batch: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
         check_frames(batch["frames"], self.image_width, self.image_height, "gnm")

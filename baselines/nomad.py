@@ -2,9 +2,10 @@
 as configured in visualnav-transformer's `train/config/nomad.yaml` (docs/facts.md).
 
 Architecture:
-- a ViNT-style encoder (baselines/vint.py) of size 256, with GroupNorm in place of BatchNorm in both
-  EfficientNet-B0s: tokens of the P = 3 context frames, the current frame and the goal (current + goal
-  stacked on channels), sinusoidal positions, a 4-layer pre-norm Transformer (4 heads, FF ×4);
+- a ViNT-style encoder (baselines/vint.py; the token helpers both use are hybridnav.models.tokens) of size 256,
+  with GroupNorm in place of BatchNorm in both EfficientNet-B0s: tokens of the P = 3 context frames, the
+  current frame and the goal (current + goal stacked on channels), sinusoidal positions, a 4-layer pre-norm
+  Transformer (4 heads, FF ×4);
 - goal masking: with the goal masked no token attends to the goal token, and the encoding is the mean of
   the other P + 1 output tokens; without, the mean of all P + 2;
 - a distance head on the encoding (256 → 64 → 16 → 1, ReLU), as NoMaD's DenseNetwork (hidden widths kept ≥ 16
@@ -31,7 +32,7 @@ repeatable.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Hashable, Sequence
 from typing import Annotated, Any
 
 import numpy as np
@@ -39,24 +40,35 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from hybridnav.baselines.vint import (
+from hybridnav.errors import HybridnavError
+from hybridnav.interfaces import LearnedLocalModel
+from hybridnav.lru import LRUCache
+from hybridnav.models.diffusion import ConditionalUNet1D, DDPMSchedule
+from hybridnav.models.efficientnet import EfficientNetEncoder
+from hybridnav.models.export import ExportableModule
+from hybridnav.models.heads import DistanceHead, DistanceMean, DistanceStd, masked_mse
+from hybridnav.models.tokens import (
     DepthMult,
     FFFactor,
     Heads,
     Layers,
-    TokenCache,
+    TokenTransformer,
+    cached_tokens,
     clear_tokens,
     propose_inputs,
     split_frames,
 )
-from hybridnav.errors import HybridnavError
-from hybridnav.interfaces import LearnedLocalModel
-from hybridnav.models.diffusion import ConditionalUNet1D, DDPMSchedule
-from hybridnav.models.efficientnet import EfficientNetEncoder
-from hybridnav.models.export import ExportableModule
-from hybridnav.models.heads import DistanceMean, DistanceStd, masked_mse
-from hybridnav.models.tokens import TokenTransformer
-from hybridnav.schema import Count, Fraction, ImageSize, NonNegativeInt, Positive, Range, WidthMult, checked
+from hybridnav.schema import (
+    Count,
+    Fraction,
+    ImageSize,
+    NonNegativeInt,
+    Positive,
+    Range,
+    WidthMult,
+    checked,
+    constructor_kwargs,
+)
 from hybridnav.types import Candidates, DecisionInput
 
 # visualnav-transformer's data_config.yaml action_stats: per-step (x, y) deltas in waypoint-spacing units.
@@ -95,8 +107,8 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
     ) -> None:
         super().__init__()
         down_dims = [int(d) for d in down_dims]
-        self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
-        self.token_cache = TokenCache(cache_size)
+        self._config = constructor_kwargs(locals())
+        self.token_cache: LRUCache[Hashable, torch.Tensor] = LRUCache(cache_size)
         if not down_dims or min(down_dims) < 1:
             raise HybridnavError(f"nomad: down_dims must be one or more positive widths, got {down_dims}")
         multiple = 2 ** (len(down_dims) - 1)
@@ -108,7 +120,6 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
             )
         self.context_size, self.horizon = context_size, horizon
         self.goal_mask_prob, self.alpha, self.distance_weight = goal_mask_prob, alpha, distance_weight
-        self.distance_mean, self.distance_std = distance_mean, distance_std
         self.waypoint_spacing = waypoint_spacing
         self.image_width, self.image_height = image_width, image_height
         self.obs_encoder = EfficientNetEncoder(1, width_mult, depth_mult, head_channels, norm="group")
@@ -124,7 +135,7 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
             nn.ReLU(),
             nn.Linear(hidden[0], hidden[1]),
             nn.ReLU(),
-            nn.Linear(hidden[1], 1),
+            DistanceHead(hidden[1], distance_mean, distance_std),
         )
         self.noise_net = ConditionalUNet1D(2, encoding_size, down_dims, step_embedding)
         self.schedule = DDPMSchedule(diffusion_steps)
@@ -147,7 +158,7 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
         return (out * keep[..., None]).sum(dim=1) / keep.sum(dim=1, keepdim=True)
 
     def distance(self, encoding: torch.Tensor) -> torch.Tensor:
-        return self.distance_mean + self.distance_std * self.distance_net(encoding).squeeze(-1)
+        return self.distance_net(encoding)
 
     def _encode_batch(self, batch: dict[str, Any], goal_masked: torch.Tensor) -> torch.Tensor:
         distinct, where, goal_stack = split_frames(
@@ -229,7 +240,9 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
             raise HybridnavError(f"nomad.propose: num_candidates must be >= 1, got {num_candidates}")
         obs, goal_stack = propose_inputs(self, decision, "nomad")
         with self.evaluating():
-            obs_tokens = self.token_cache.tokens(obs, decision.frame_ids, lambda f: self.run_part("obs", f))[None]
+            obs_tokens = cached_tokens(self.token_cache, obs, decision.frame_ids, lambda f: self.run_part("obs", f))[
+                None
+            ]
             if goal_stack is None:  # goal masked: its token is never attended to, so any value does
                 goal_token, masked = torch.zeros_like(obs_tokens[:, :1]), torch.ones(1, device=obs.device)
             else:

@@ -30,6 +30,7 @@ from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import (
+    DistanceHead,
     DistanceMean,
     DistanceStd,
     actions_from_raw,
@@ -40,7 +41,17 @@ from hybridnav.models.heads import (
 )
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
-from hybridnav.schema import Count, Fraction, ImageSize, NonNegative, Positive, Range, WidthMult, checked
+from hybridnav.schema import (
+    Count,
+    Fraction,
+    ImageSize,
+    NonNegative,
+    Positive,
+    Range,
+    WidthMult,
+    checked,
+    constructor_kwargs,
+)
 from hybridnav.types import Candidates, DecisionInput
 
 
@@ -69,10 +80,9 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
         image_height: ImageSize = 96,
     ) -> None:
         super().__init__()
-        self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        self._config = constructor_kwargs(locals())
         self.horizon, self.beta, self.alpha = horizon, beta, alpha
         self.distance_weight = distance_weight
-        self.distance_mean, self.distance_std = distance_mean, distance_std
         self.waypoint_spacing, self.offset_scale = waypoint_spacing, offset_scale
         self.image_width, self.image_height = image_width, image_height
         self.obs_encoder = MobileNetEncoder(1, width_mult, last_channel)
@@ -86,7 +96,7 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
             nn.Linear(hidden_size, hidden_size),
             nn.ReLU(),
         )
-        self.distance_head = nn.Linear(hidden_size, 1)
+        self.distance_head = DistanceHead(hidden_size, distance_mean, distance_std)
         self.action_head = nn.Linear(hidden_size, horizon * 4)
         self.offset_head = nn.Linear(hidden_size, 2)  # MLP layers keep PyTorch's default init, like GNM's
 
@@ -111,7 +121,7 @@ class ViKiNG(ExportableModule, nn.Module, LearnedLocalModel):
         """→ distance (B,), actions (B, H, 4) in spacing units, offset (B, 2) in offset_scale units."""
         h = self.decoder(torch.cat([obs_feat, z], dim=1))
         return (
-            (self.distance_mean + self.distance_std * self.distance_head(h).squeeze(-1)),
+            self.distance_head(h),
             actions_from_raw(self.action_head(h), self.horizon),
             self.offset_head(h),
         )

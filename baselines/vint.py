@@ -21,14 +21,13 @@ gnss_offset NaN (not predicted), and goal=None raises. NoMaD (baselines/nomad.py
 
 The context frames are encoded one by one (as published), so a training batch encodes each distinct frame
 once (the shared-frame batch layout, hybridnav.interfaces.LearnedLocalModel), not once per sample, and a
-decision step keeps their tokens by frame id (`TokenCache`, `cache_size` frames): with a sliding context it
+decision step keeps their tokens by frame id (hybridnav.lru.LRUCache, `cache_size` frames): with a sliding context it
 encodes the new frame only, plus the goal stack, which changes with every current frame.
 """
 
 from __future__ import annotations
 
-from collections import OrderedDict
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Hashable
 from typing import Annotated, Any
 
 import numpy as np
@@ -38,82 +37,42 @@ from torch import nn
 
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
+from hybridnav.lru import LRUCache
 from hybridnav.models.efficientnet import EfficientNetEncoder
 from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import (
+    DistanceHead,
     DistanceMean,
     DistanceStd,
     actions_from_raw,
-    check_frames,
     masked_mse,
-    propose_frames,
     waypoint_targets,
 )
-from hybridnav.models.tokens import TokenTransformer
-from hybridnav.schema import Count, Fraction, ImageSize, NonNegativeInt, Positive, Range, WidthMult, checked
+from hybridnav.models.tokens import (
+    DepthMult,
+    FFFactor,
+    Heads,
+    Layers,
+    TokenTransformer,
+    cached_tokens,
+    clear_tokens,
+    propose_inputs,
+    split_frames,
+)
+from hybridnav.schema import (
+    Count,
+    Fraction,
+    ImageSize,
+    NonNegativeInt,
+    Positive,
+    Range,
+    WidthMult,
+    checked,
+    constructor_kwargs,
+)
 from hybridnav.types import Candidates, DecisionInput
 
-Layers = Annotated[int, Range(ge=1, le=24, why="Transformer layers; each adds its weights and a step's time")]
-Heads = Annotated[int, Range(ge=1, le=32, why="attention heads; the encoding size must divide by it")]
-FFFactor = Annotated[int, Range(ge=1, le=16, why="feed-forward width as a multiple of the encoding")]
-DepthMult = Annotated[float, Range(gt=0.0, le=4.0, why="EfficientNet block repeats scale with it")]
 MLP_WIDTHS = (256, 128, 64, 32)  # ViNT's output layers after the flattened tokens
-
-
-def split_frames(
-    batch: dict[str, Any], context_size: int, width: int, height: int, who: str
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(distinct observation frames (U, 3, H, W), their index per sample (B, P+1) oldest first, goal stack
-    (B, 6, H, W) of current and goal): what a per-frame token encoder reads from a shared-frame batch."""
-    frames = batch["frames"]
-    check_frames(frames, width, height, who)
-    if batch["context_idx"].shape[1] != context_size:
-        raise HybridnavError(
-            f"{who}: batch has {batch['context_idx'].shape[1]} context frames, the model takes "
-            f"{context_size}; build the SampleIndex with context_size={context_size}"
-        )
-    obs_idx = torch.cat([batch["context_idx"], batch["current_idx"][:, None]], dim=1)
-    distinct, where = torch.unique(obs_idx, return_inverse=True)
-    goal_stack = torch.cat([frames[batch["current_idx"]], frames[batch["goal_idx"]]], dim=1)
-    return frames[distinct], where, goal_stack
-
-
-class TokenCache:
-    """Observation tokens by frame id, least recently used first out: a decision step with a sliding context
-    window encodes its new frame only. Tokens are valid for the weights they came from; the models clear the
-    cache whenever those change (ExportableModule.weights_changed)."""
-
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self.entries: OrderedDict[Hashable, torch.Tensor] = OrderedDict()
-        self.stats = {"hits": 0, "misses": 0}
-
-    def clear(self) -> None:
-        self.entries.clear()
-
-    def tokens(
-        self, frames: torch.Tensor, ids: Sequence[Hashable] | None, encode: Callable[[torch.Tensor], torch.Tensor]
-    ) -> torch.Tensor:
-        """(F, E) tokens of frames (F, 3, H, W) named `ids` (None: no ids, encode them all)."""
-        if ids is None or self.size == 0:
-            return encode(frames)
-        ids = list(ids)
-        if len(ids) != len(frames):
-            raise HybridnavError(f"decision: {len(ids)} frame ids for {len(frames)} frames; give one id per frame")
-        missing = [i for i, k in enumerate(ids) if k not in self.entries]
-        self.stats["hits"] += len(ids) - len(missing)
-        self.stats["misses"] += len(missing)
-        fresh = dict(zip(missing, encode(frames[missing]))) if missing else {}
-        out = []
-        for i, k in enumerate(ids):
-            if i in fresh:
-                self.entries[k] = fresh[i]
-            else:
-                self.entries.move_to_end(k)
-            out.append(self.entries[k])
-        while len(self.entries) > self.size:
-            self.entries.popitem(last=False)
-        return torch.stack(out)
 
 
 @checked
@@ -142,11 +101,10 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
         cache_size: NonNegativeInt = 16,
     ) -> None:
         super().__init__()
-        self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
-        self.token_cache = TokenCache(cache_size)
+        self._config = constructor_kwargs(locals())
+        self.token_cache: LRUCache[Hashable, torch.Tensor] = LRUCache(cache_size)
         self.context_size, self.horizon = context_size, horizon
         self.alpha, self.distance_weight = alpha, distance_weight
-        self.distance_mean, self.distance_std = distance_mean, distance_std
         self.waypoint_spacing = waypoint_spacing
         self.image_width, self.image_height = image_width, image_height
         self.obs_encoder = EfficientNetEncoder(1, width_mult, depth_mult, head_channels)
@@ -157,7 +115,7 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
         self.transformer = TokenTransformer(encoding_size, tokens, num_layers, num_heads, ff_factor, dropout)
         widths = (tokens * encoding_size, encoding_size, *MLP_WIDTHS)
         self.mlp = nn.Sequential(*(m for a, b in zip(widths[:-1], widths[1:]) for m in (nn.Linear(a, b), nn.ReLU())))
-        self.distance_head = nn.Linear(MLP_WIDTHS[-1], 1)
+        self.distance_head = DistanceHead(MLP_WIDTHS[-1], distance_mean, distance_std)
         self.action_head = nn.Linear(MLP_WIDTHS[-1], horizon * 4)
 
     def config(self) -> dict[str, Any]:
@@ -179,8 +137,7 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
     def decode(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, P+2, E) tokens → distance (B,) in steps, actions (B, H, 4) in spacing units."""
         z = self.mlp(self.transformer(tokens).flatten(1))
-        distance = self.distance_mean + self.distance_std * self.distance_head(z).squeeze(-1)
-        return distance, actions_from_raw(self.action_head(z), self.horizon)
+        return self.distance_head(z), actions_from_raw(self.action_head(z), self.horizon)
 
     def deploy_parts(self) -> dict[str, tuple[nn.Module, nn.Module | None]]:
         return {
@@ -224,7 +181,7 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
             )
         obs, goal_stack = propose_inputs(self, decision, "vint")
         with self.evaluating():
-            obs_tokens = self.token_cache.tokens(obs, decision.frame_ids, lambda f: self.run_part("obs", f))
+            obs_tokens = cached_tokens(self.token_cache, obs, decision.frame_ids, lambda f: self.run_part("obs", f))
             tokens = torch.cat([obs_tokens[None], self.run_part("goal", goal_stack)[:, None]], dim=1)
             distance, actions = self.run_part("decode", tokens)
         waypoints = actions.cpu().numpy().astype(np.float64)
@@ -232,13 +189,6 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
         return Candidates(
             waypoints=waypoints, distance=distance.cpu().numpy().astype(np.float64), gnss_offset=np.full((1, 2), np.nan)
         )
-
-
-def clear_tokens(model: nn.Module) -> None:
-    """Empty a model's TokenCache, if it has one yet (weights change during construction too)."""
-    cache = model.__dict__.get("token_cache")
-    if cache is not None:
-        cache.clear()
 
 
 class _Decoder(nn.Module):
@@ -250,18 +200,3 @@ class _Decoder(nn.Module):
 
     def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.model.decode(tokens)
-
-
-def propose_inputs(model: Any, decision: DecisionInput, who: str) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """(context + current frames (P+1, 3, H, W) oldest first, current and goal stacked (1, 6, H, W), or None
-    without a goal) from one decision, checked against the model's image size and context."""
-    device = next(model.parameters()).device
-    w, h = model.image_width, model.image_height
-    parts = [propose_frames(decision.current, 1, w, h, f"{who}.propose current", device)]
-    if model.context_size:
-        parts.insert(0, propose_frames(decision.context, model.context_size, w, h, f"{who}.propose context", device))
-    obs = torch.cat(parts)
-    if decision.goal is None:
-        return obs, None
-    goal = propose_frames(decision.goal, 1, w, h, f"{who}.propose goal", device)
-    return obs, torch.cat([obs[-1:], goal], dim=1)

@@ -39,9 +39,10 @@ import torch
 
 from hybridnav.baselines.gnm import GNM
 from hybridnav.baselines.nomad import NoMaD
-from hybridnav.baselines.vint import ViNT, clear_tokens
+from hybridnav.baselines.vint import ViNT
 from hybridnav.checkpoint import load_model
 from hybridnav.models.lbpm import LBPM
+from hybridnav.models.tokens import clear_tokens
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.runtime import decision_runtime
 from hybridnav.precision import native_bf16

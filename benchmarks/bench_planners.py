@@ -1,4 +1,4 @@
-"""Global planners on a 1000×1000 smooth random cost map (issue 4 targets).
+"""Global planners on a 1000×1000 smooth random cost map, against the targets below.
 
 Targets: the exact grid optimum in ≤ 0.3 s; the best OMPL planner within 10 % of that optimal cost
 in ≤ 1 s. Prints, per start–goal pair, the grid optimum's time (with scikit-image's MCP_Geometric

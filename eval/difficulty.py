@@ -20,10 +20,11 @@ from typing import Any
 import cv2
 import numpy as np
 
+from hybridnav.costmap import cells_to_lethal
 from hybridnav.errors import HybridnavError
+from hybridnav.eval.stats import wilson_interval
 from hybridnav.types import RasterMap
 
-Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 HAZARD_NON_GEOMETRIC = (1, 2)  # tall grass (looks like an obstacle, drivable), deep mud/water (looks flat, lethal)
 N_RAYS = 16  # BARN's dispersion uses 16 rays; every second one gives its 8 visibility rays and 4 width axes
 ROUTE_KEYS = (
@@ -127,9 +128,9 @@ class DifficultyField:
         self.lethal = data >= lethal_at
         self.has_lethal = bool(self.lethal.any())
         free = (~self.lethal).astype(np.uint8)
+        # Exact centre-to-centre distance (cells): a safe lower bound for the ray steps.
+        self.edt = cells_to_lethal(self.lethal)
         if self.has_lethal:
-            # Exact centre-to-centre distance (cells): a safe lower bound for the ray steps.
-            self.edt = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64)
             # Which lethal cell is nearest to each cell centre; clearance is measured to that cell's square.
             _, labels = cv2.distanceTransformWithLabels(
                 free, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
@@ -139,7 +140,6 @@ class DifficultyField:
             lut[labels[rr, cc]] = np.stack([rr, cc], axis=1)
             self.nearest = lut[labels]  # (H, W, 2) row, col of a nearest lethal cell
         else:
-            self.edt = np.full(self.lethal.shape, np.inf)
             self.nearest = None
         angles = np.arange(N_RAYS) * (2 * math.pi / N_RAYS)  # 0 = east, counter-clockwise
         self.dirs_rc = np.stack([-np.sin(angles), np.cos(angles)], axis=1)  # per cell, north-up raster
@@ -315,20 +315,6 @@ def episode_difficulty(
 
 
 # ---------------------------------------------------------------------- success by difficulty
-def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """Wilson score interval: unlike the normal one it stays inside [0, 1] and is not zero-width at 0/n."""
-    if n <= 0:
-        return math.nan, math.nan
-    if not 0 <= successes <= n:
-        raise HybridnavError(f"difficulty: {successes} successes out of {n} trials is impossible")
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    # exact ends at 0/n and n/n, where rounding would otherwise put the bound a hair past the rate
-    return (0.0 if successes == 0 else max(0.0, centre - half)), (1.0 if successes == n else min(1.0, centre + half))
-
-
 def _metric(row: Mapping[str, Any], metric: str) -> float:
     v = row.get(metric)
     try:
@@ -375,7 +361,7 @@ def success_by_difficulty(
             inbin = keep & (which == b)
             sel = inbin & (names == agent)
             n, k = int(sel.sum()), int(ok[sel].sum())
-            lo, hi = wilson(k, n)
+            lo, hi = wilson_interval(k, n)
             out.append(
                 {
                     "agent": agent,

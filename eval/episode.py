@@ -17,7 +17,6 @@ import signal
 import threading
 import time
 import traceback
-from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -32,6 +31,7 @@ from hybridnav.eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample
 from hybridnav.eval.specs import AgentSpec, EpisodeTask, ScenarioSpec
 from hybridnav.gl import choose_gl_backend
 from hybridnav.interfaces import World
+from hybridnav.lru import LRUCache
 from hybridnav.nav.stack import Mission, Robot
 from hybridnav.seeding import seed_everything
 from hybridnav.types import PrivilegedInputs, Route
@@ -40,8 +40,8 @@ TRAJECTORY_PERIOD_S = 0.5  # stored trajectories are downsampled to this spacing
 OVERHEAD_MAX_PX = 768  # overhead thumbnails sent to the store for trajectory plots
 _CACHE_WORLDS, _CACHE_AGENTS = 3, 8
 
-_worlds: OrderedDict[str, tuple[World, FreeSpace]] = OrderedDict()
-_agents: OrderedDict[str, Agent] = OrderedDict()
+_worlds: LRUCache[str, tuple[World, FreeSpace]] = LRUCache(_CACHE_WORLDS)
+_agents: LRUCache[str, Agent] = LRUCache(_CACHE_AGENTS)
 _prepared = False
 
 
@@ -195,17 +195,6 @@ def _prepare_process(plugins: tuple[str, ...]) -> None:
     import_plugins(plugins)
 
 
-def _lru_get(cache: OrderedDict, key: str, limit: int, make: Any) -> Any:
-    if key in cache:
-        cache.move_to_end(key)
-        return cache[key]
-    value = make()
-    cache[key] = value
-    while len(cache) > limit:
-        cache.popitem(last=False)
-    return value
-
-
 def _world(task: EpisodeTask) -> tuple[World, FreeSpace]:
     def make() -> tuple[World, FreeSpace]:
         world = task.world.build()
@@ -217,7 +206,7 @@ def _world(task: EpisodeTask) -> tuple[World, FreeSpace]:
         sort_keys=True,
         default=str,
     )
-    return _lru_get(_worlds, key, _CACHE_WORLDS, make)
+    return _worlds.get(key, make)
 
 
 def agent_key(spec: AgentSpec) -> str:
@@ -229,7 +218,7 @@ def _agent(spec: AgentSpec) -> Agent:
         seed_everything(derive_seed("agent", agent_key(spec)))
         return build_agent(spec)
 
-    return _lru_get(_agents, agent_key(spec), _CACHE_AGENTS, make)
+    return _agents.get(agent_key(spec), make)
 
 
 def world_key(task: EpisodeTask) -> str:

@@ -12,10 +12,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from hybridnav.checkpoint import CONFIG, POINTER, file_sha256
+from hybridnav.checkpoint import CONFIG, POINTER
 from hybridnav.config import ComponentSpec
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.provenance import checkpoint_provenance, require_model
+from hybridnav.io import file_sha256
 from hybridnav.pretrained import is_pretrained
 from hybridnav.registry import get
 from hybridnav.schema import is_path, schema_of

@@ -1,9 +1,9 @@
 """Action metrics beside Table I: each local model's waypoints, as it proposes them, against the recorded future.
 
 Table I scores only the temporal-distance head, so a policy that predicts the average straight path whatever
-the goal scores well there and fails in the closed loop (issue 30: GNM, ViNT, ViKiNG and LBPM all did, with
-sideways correlation ≈ 0). This scores the actions, on the same test recordings, through the model's own
-`propose`, the path the navigation stack runs:
+the goal scores well there and fails in the closed loop (the shipped GNM, ViNT, ViKiNG and LBPM all did, with
+sideways correlation ≈ 0: docs/pretrained.md). This scores the actions, on the same test recordings, through
+the model's own `propose`, the path the navigation stack runs:
 
 - samples: anchors on the test recordings with a goal image GOAL_MIN–GOAL_MAX frames ahead on the same
   recording (inside every model's action supervision), at most MAX_SAMPLES, the same for every model;

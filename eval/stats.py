@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from statistics import NormalDist
 
 import numpy as np
+
+from hybridnav.errors import HybridnavError
 
 
 def bootstrap_ci(
@@ -33,17 +36,21 @@ def bootstrap_ci(
 
 
 def wilson_interval(successes: int, trials: int, level: float = 0.95) -> tuple[float, float]:
-    """Binomial interval that stays sane at 0/n and n/n, where the bootstrap collapses to a point."""
+    """Binomial interval that stays inside [0, 1] and is not zero-width at 0/n and n/n, where the normal one and
+    the bootstrap collapse to a point; (nan, nan) for no trials."""
     if trials == 0:
         return float("nan"), float("nan")
-    from statistics import NormalDist
-
+    if not 0 <= successes <= trials:
+        raise HybridnavError(f"wilson interval: {successes} successes out of {trials} trials is impossible")
     z = NormalDist().inv_cdf(0.5 + level / 2.0)
     p = successes / trials
     denom = 1.0 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denom
-    half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    # exact ends at 0/n and n/n, where rounding would otherwise put the bound a hair past the rate
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return float(low), float(high)
 
 
 def mcnemar_exact(a_only: int, b_only: int) -> float:

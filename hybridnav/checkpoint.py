@@ -22,8 +22,6 @@ unpickling, so a checkpoint from an untrusted source cannot run code.
 
 from __future__ import annotations
 
-import hashlib
-import importlib
 import json
 import os
 import shutil
@@ -38,8 +36,9 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.io import file_sha256, read_json, write_json
 from hybridnav.pretrained import is_pretrained, pretrained_dir
-from hybridnav.registry import KINDS, create
+from hybridnav.registry import KINDS, create, get
 from hybridnav.source_identity import staleness
 
 FORMAT = "hybridnav-checkpoint/1"
@@ -49,10 +48,12 @@ WEIGHTS = "model.safetensors"
 CONFIG = "config.json"
 OPTIMIZER = "optimizer.pt"
 TRAINER = "trainer.json"
+CORRUPT = "the checkpoint is corrupt, "  # what a damaged JSON file of a checkpoint means, before the fix
 
-# Trainable networks that are not registry components themselves: the registry's "gbpm" global model
-# wraps this network for inference. Fixed allow-list, so a checkpoint can only name code we ship.
-NETWORKS: dict[str, str] = {"gbpm": "hybridnav.models.gbpm:GBPM"}
+# Trainable networks that are not registry components themselves: the registry's global model of the same name
+# wraps one for inference and names its class as `network` (hybridnav.models.gbpm.GBPMGlobalModel.network), so
+# the core reaches model code only through the registry. Fixed allow-list: a checkpoint can only name code we ship.
+NETWORKS = ("gbpm",)
 
 
 @dataclass
@@ -62,37 +63,6 @@ class TrainingState:
     checkpoint_dir: Path
     optimizer: dict[str, Any] | None
     trainer: dict[str, Any]
-
-
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
-def _write_json_atomic(path: Path, payload: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("w", encoding="utf-8") as fh:
-        json.dump(payload, fh, indent=2, sort_keys=True)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def _read_json(path: Path, fix: str) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise HybridnavError(f"{path}: file missing; {fix}") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise HybridnavError(
-            f"{path}: not valid JSON ({exc.__class__.__name__}); the checkpoint is corrupt, {fix}"
-        ) from exc
-    if not isinstance(data, dict):
-        raise HybridnavError(f"{path}: expected a JSON object; the checkpoint is corrupt, {fix}")
-    return data
 
 
 def _state_dict(model: nn.Module) -> dict[str, torch.Tensor]:
@@ -164,8 +134,8 @@ def save_checkpoint(
     os.replace(tmp, final)
     pointer = {"checkpoint": name, "kind": kind, "name": model_name, "epoch": (trainer or {}).get("epoch")}
     if chosen:
-        _write_json_atomic(out / CHOSEN, {**pointer, "selection": (trainer or {}).get("selection")})
-    _write_json_atomic(out / POINTER, pointer)
+        write_json(out / CHOSEN, {**pointer, "selection": (trainer or {}).get("selection")})
+    write_json(out / POINTER, pointer)
     keep = {name, _pointer_target(out, CHOSEN)}
     for child in out.iterdir():  # earlier checkpoints, and leftovers of a run killed mid-write
         if child.is_dir() and child.name not in keep and ((child / CONFIG).is_file() or child.name.endswith(".tmp")):
@@ -177,7 +147,7 @@ def _pointer_target(out: Path, pointer_name: str = POINTER) -> str | None:
     pointer = out / pointer_name
     if not pointer.is_file():
         return None
-    return _read_json(pointer, f"delete {pointer} and retrain").get("checkpoint")
+    return read_json(pointer, f"delete {pointer} and retrain", CORRUPT).get("checkpoint")
 
 
 def resolve(path: str | Path, latest: bool = False) -> Path:
@@ -212,7 +182,7 @@ def has_checkpoint(out_dir: str | Path) -> bool:
 def read_config(path: str | Path) -> dict[str, Any]:
     """config.json of the checkpoint at `path` (kind, name, config, weights_sha256), validated."""
     ckpt = resolve(path)
-    meta = _read_json(ckpt / CONFIG, "retrain into a fresh --out directory")
+    meta = read_json(ckpt / CONFIG, "retrain into a fresh --out directory", CORRUPT)
     for key, tp in (("format", str), ("kind", str), ("name", str), ("config", dict), ("weights_sha256", str)):
         if not isinstance(meta.get(key), tp):
             raise HybridnavError(
@@ -232,9 +202,10 @@ def build_model(kind: str, name: str, config: dict[str, Any]) -> nn.Module:
     if kind == "network":
         if name not in NETWORKS:
             raise HybridnavError(f"network '{name}' is not a known trainable network; known: {', '.join(NETWORKS)}")
-        module_name, cls_name = NETWORKS[name].split(":")
-        cls = getattr(importlib.import_module(module_name), cls_name)
-        return cls(**config)
+        network = getattr(get("global_model", name), "network", None)
+        if not isinstance(network, type):
+            raise HybridnavError(f"global_model '{name}' names no trainable `network` class; reinstall hybridnav")
+        return network(**config)
     return create(kind, name, **config)
 
 
@@ -337,7 +308,7 @@ def verify_checkpoint(path: str | Path) -> dict[str, Any]:
     a garbage or pickled model.safetensors with a matching sha256, or a model kind that does not build
     would each pass, then fail in every episode. So the model is built on the CPU from its saved config
     and the weights are loaded into it, exactly as load_model does. That costs a model construction
-    (tens of ms to about a second for the cpu-profile models, docs/metrics.md), so a content already
+    (docs/speed.md, "Costs the code is built around"), so a content already
     verified in this process (same weights hash, same kind, name and config) is not rebuilt: `eval run`
     validates, and `reproduce` validates each sweep, without paying twice.
     """
@@ -354,7 +325,7 @@ def verify_checkpoint(path: str | Path) -> dict[str, Any]:
 def load_training_state(out_dir: str | Path) -> TrainingState:
     """Optimizer and trainer state of the latest checkpoint, for resume."""
     ckpt = resolve(out_dir, latest=True)
-    trainer = _read_json(ckpt / TRAINER, f"delete {out_dir} to train from scratch")
+    trainer = read_json(ckpt / TRAINER, f"delete {out_dir} to train from scratch", CORRUPT)
     opt_path = ckpt / OPTIMIZER
     optimizer = None
     if opt_path.is_file():
@@ -373,7 +344,7 @@ def trainer_info(path: str | Path) -> dict[str, Any]:
     ckpt = resolve(path)
     if not (ckpt / TRAINER).is_file():
         return {}
-    return _read_json(ckpt / TRAINER, "retrain into a fresh --out directory")
+    return read_json(ckpt / TRAINER, "retrain into a fresh --out directory", CORRUPT)
 
 
 def kept_epoch_record(info: dict[str, Any]) -> dict[str, Any]:

@@ -13,8 +13,9 @@ is treated as a wall.
 Exact integrals (`CostField`): the map is piecewise constant (nearest cell, as `RasterMap.sample`),
 so a straight segment's integral is Σ cost(cell)·(length inside cell). A compiled grid traversal
 (Amanatides–Woo) visits exactly the crossed cells, so there is no sampling error and no lethal cell
-is missed between samples; it costs ~1 µs plus ~2 ns per cell, where a numpy version (crossing
-parameters, sort, one gather) took ~30–190 µs per call and bounded how many edges OMPL could try.
+is missed between samples; it is compiled because a numpy version (crossing parameters, sort, one gather)
+was tens of times slower per call and bounded how many edges OMPL could try (docs/speed.md, "Costs the code
+is built around").
 """
 
 from __future__ import annotations
@@ -99,12 +100,21 @@ def cost_from_true_cost(cost_grid: RasterMap, transform: CostTransform | None = 
     return (transform or CostTransform())(cost_grid.with_data(prob), "world cost_grid")
 
 
+def cells_to_lethal(lethal: np.ndarray) -> np.ndarray:
+    """Cells from each cell centre to the nearest lethal cell centre, exact Euclidean (inf when none is lethal).
+
+    The one distance transform of planning and of the episodes' difficulty, so both measure clearance alike.
+    (The rough world's own free-space test, hybridnav.sim.rough.lethal_distance, keeps its 5×5-mask transform:
+    it decides where generated episodes start, and changing it would move every generated world's starts.)"""
+    if not lethal.any():
+        return np.full(lethal.shape, np.inf)
+    free = (~lethal).astype(np.uint8)
+    return cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64)
+
+
 def lethal_distance(cost: RasterMap) -> np.ndarray:
     """Metres from each cell centre to the nearest lethal cell centre (inf when the map has none)."""
-    free = np.isfinite(cost.data).astype(np.uint8)
-    if free.all():
-        return np.full(cost.shape, np.inf)
-    return cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64) * cost.resolution
+    return cells_to_lethal(~np.isfinite(cost.data)) * cost.resolution
 
 
 def inflate(

@@ -1,9 +1,9 @@
 """bf16 only where the hardware computes in it.
 
 Why: torch's bf16 autocast runs on any CPU, but a CPU without bf16 instructions (AVX512-BF16 or AMX) has
-no bf16 arithmetic, so oneDNN converts to fp32 and back around every operator. On this project's AVX2-only
-AMD EPYC, GNM's training step took 9x as long in bf16 as in fp32 and LBPM's decision step 11x; on an Intel
-Xeon with AMX the same settings ran 1.0-2.5x faster than fp32 (docs/speed.md). So every bf16 setting
+no bf16 arithmetic, so oneDNN converts to fp32 and back around every operator: there training and the
+decision step run many times slower in bf16 than in fp32, where a CPU with AMX runs them faster (both measured
+in docs/speed.md, "bf16 is refused on this CPU"). So every bf16 setting
 (`hybridnav train --bf16`, `hybridnav gbpm --bf16`, the gbpm global model's `bf16`, the stack's
 `local_precision = "bf16"`) is refused where it could only lose, rather than quietly turned off: it is a
 saved setting that changes the numbers, and a run should not mean one thing on one machine and another
@@ -37,6 +37,6 @@ def check_bf16(device: torch.device, setting: str) -> None:
         else f"device {device} has no bf16 support"
     )
     raise HybridnavError(
-        f"{setting}: {what}, so bf16 would run emulated, 9-11x slower than fp32 here "
+        f"{setting}: {what}, so bf16 would run emulated, many times slower than fp32 "
         "(docs/speed.md); drop the bf16 setting and run in fp32"
     )

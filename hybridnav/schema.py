@@ -193,6 +193,12 @@ def checked(cls: C) -> C:
     return cls
 
 
+def constructor_kwargs(frame_locals: dict[str, Any]) -> dict[str, Any]:
+    """A constructor's arguments from its locals(), called first thing: what config() returns and a checkpoint
+    saves, so that the model rebuilds from its config.json exactly as it was built."""
+    return {k: v for k, v in frame_locals.items() if k not in ("self", "__class__")}
+
+
 def _field_default(f: dataclasses.Field) -> Any:
     if f.default is not dataclasses.MISSING:
         return f.default

@@ -19,14 +19,16 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+from hybridnav.io import file_sha256
+
 _PACKAGE = Path(__file__).resolve().parent
 # What shapes a generated recording: the worlds, sensors and physics, and the driver and sampler of data generate.
 _GENERATOR_FILES = ("sim/*.py", "data/explore.py", "data/generate.py")
 
 
-def file_sha256(path: str | Path) -> str:
-    """The first 16 hex digits of a file's sha256: enough to tell two sources apart, short enough to print."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+def source_hash(path: str | Path) -> str:
+    """The first 16 hex digits of a source file's sha256: enough to tell two sources apart, short enough to print."""
+    return file_sha256(path)[:16]
 
 
 def defining_modules(factory: Any) -> list[str]:
@@ -42,14 +44,14 @@ def defining_modules(factory: Any) -> list[str]:
 
 def module_hashes(factory: Any) -> dict[str, str]:
     """{module: sha256 of its source} for `factory`'s defining modules."""
-    return {m: file_sha256(sys.modules[m].__file__) for m in defining_modules(factory)}
+    return {m: source_hash(sys.modules[m].__file__) for m in defining_modules(factory)}
 
 
 @cache
 def world_generator() -> str:
     """One 16-digit hash of the world generator's sources (hybridnav/sim and data generation's driver)."""
     files = sorted(p for pattern in _GENERATOR_FILES for p in _PACKAGE.glob(pattern))
-    text = ",".join(f"{p.relative_to(_PACKAGE).as_posix()}={file_sha256(p)}" for p in files)
+    text = ",".join(f"{p.relative_to(_PACKAGE).as_posix()}={source_hash(p)}" for p in files)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

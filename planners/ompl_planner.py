@@ -2,7 +2,7 @@
 
 Problem: `RealVectorStateSpace(2)` bounded by the map. Validity: a state is valid when its cell is
 not lethal; motions are checked by a Python `MotionValidator` that tests every cell the segment
-crosses (compiled exact traversal, ~2 µs a call), so no lethal cell is skipped between samples.
+crosses (the compiled exact traversal of hybridnav.costmap.CostField), so no lethal cell is skipped between samples.
 
 Objective: the cost integral ∫ c(s) ds along the route plus `length_weight`·length. It is one
 `ob.OptimizationObjective` subclass, not `ob.StateCostIntegralObjective`: with ompl 2.0.1's bindings

@@ -9,6 +9,7 @@ import pytest
 
 from hybridnav.errors import HybridnavError
 from hybridnav.eval import difficulty as D
+from hybridnav.eval.stats import wilson_interval
 from hybridnav.types import RasterMap
 
 RES = 0.1
@@ -138,11 +139,14 @@ def test_bad_rasters_are_refused():
 
 
 def test_wilson_matches_known_values():
-    assert D.wilson(0, 10)[0] == 0.0
-    assert D.wilson(0, 10)[1] == pytest.approx(0.2775, abs=1e-4)
-    assert D.wilson(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
-    assert D.wilson(10, 10) == pytest.approx((1 - 0.2775, 1.0), abs=1e-4)
-    assert all(math.isnan(v) for v in D.wilson(0, 0))
+    assert wilson_interval(0, 10)[0] == 0.0
+    assert wilson_interval(0, 10)[1] == pytest.approx(0.2775, abs=1e-4)
+    assert wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert wilson_interval(10, 10) == pytest.approx((1 - 0.2775, 1.0), abs=1e-4)
+    assert wilson_interval(10, 10)[1] == 1.0  # exact at n/n, not a rounding hair below or above
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+    with pytest.raises(HybridnavError, match="11 successes out of 10 trials is impossible"):
+        wilson_interval(11, 10)
 
 
 def rows() -> list[dict]:
@@ -161,7 +165,7 @@ def test_quantile_bins_hold_similar_counts_and_rates_follow_difficulty():
     assert len(table) == 8 and {t["agent"] for t in table} == {"wide", "narrow"}
     assert [t["n"] for t in table if t["agent"] == "wide"] == [10, 10, 10, 10]
     wide = [t for t in table if t["agent"] == "wide"]
-    assert wide[-1]["rate"] == 1.0 and wide[-1]["wilson_low"] == pytest.approx(D.wilson(10, 10)[0])
+    assert wide[-1]["rate"] == 1.0 and wide[-1]["wilson_low"] == pytest.approx(wilson_interval(10, 10)[0])
     assert all(t["wilson_low"] <= t["rate"] <= t["wilson_high"] for t in table)
     narrow = [t["rate"] for t in table if t["agent"] == "narrow"]
     assert narrow == sorted(narrow) and narrow[0] == 0.0

@@ -1,7 +1,9 @@
 """Layering: an observation goes world → stack → model → selector → tracker → command, never back up.
 
 Read from the source with ast (every import, lazy ones included, followed transitively through the
-repository's own modules), so a rule breaks in this test, not in a robot's environment.
+repository's own modules), so a rule breaks in this test, not in a robot's environment. A module named in a
+string and loaded at run time ("hybridnav.models.gbpm:GBPM", importlib.import_module("…")) counts as an import:
+it is one, only hidden from the import statements.
 """
 
 from __future__ import annotations
@@ -44,6 +46,24 @@ def _module(path: Path) -> str:
     return ".".join([top.get(parts[0], parts[0]), *parts[1:]])
 
 
+_BY_STRING = re.compile(r"(hybridnav(?:\.\w+)+):\w+")  # an entry-point style "module:attribute"
+
+
+def _string_loads(node: ast.AST) -> list[str]:
+    """Repository modules that `node` names in a string to load at run time."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str) and (m := _BY_STRING.fullmatch(node.value)):
+        return [m.group(1)]
+    if (
+        isinstance(node, ast.Call)
+        and (getattr(node.func, "attr", None) or getattr(node.func, "id", None)) in ("import_module", "__import__")
+        and node.args
+        and isinstance(node.args[0], ast.Constant)
+        and isinstance(node.args[0].value, str)
+    ):
+        return [node.args[0].value]
+    return []
+
+
 @cache
 def direct_imports(module: str) -> frozenset[str]:
     path = _source(module)
@@ -62,6 +82,7 @@ def direct_imports(module: str) -> frozenset[str]:
                 )
             names.add(base)
             names.update(f"{base}.{a.name}" for a in node.names if _source(f"{base}.{a.name}"))
+        names.update(m for m in _string_loads(node) if _source(m))
     return frozenset(names)
 
 
@@ -199,6 +220,48 @@ def test_no_import_cycles():
                 if nxt not in seen:
                     seen.add(nxt)
                     stack.append((nxt, [*trail, nxt]))
+
+
+def _package(module: str) -> str:
+    """The unit a package-level cycle is counted between: a sub-package (hybridnav.models, hybridnav.eval.report),
+    or for hybridnav's own top-level modules (the core, which every package uses) the module itself."""
+    path = _source(module)
+    assert path is not None, module
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    return module if package == "hybridnav" else package
+
+
+def test_no_package_import_cycles():
+    """Between packages too: checkpoint → pretrained → checkpoint through two modules is a cycle the module graph
+    does not see, and it ties a resource package to the code that builds it."""
+    mods = set(_library_modules())
+    graph: dict[str, set[str]] = {}
+    for m in mods:
+        graph.setdefault(_package(m), set()).update(_package(d) for d in direct_imports(m) if d in mods)
+    for start in sorted(graph):
+        stack, seen = [(start, [start])], set()
+        while stack:
+            node, trail = stack.pop()
+            for nxt in graph[node] - {node}:
+                assert nxt != start, f"package import cycle: {' → '.join([*trail, nxt])}"
+                if nxt not in seen:
+                    seen.add(nxt)
+                    stack.append((nxt, [*trail, nxt]))
+
+
+def test_pretrained_is_a_leaf():
+    """The shipped weights' package reads its manifest and nothing else: errors and io, no builder of its files."""
+    ours = {d for m in _modules("hybridnav/pretrained") for d in direct_imports(m) if _source(d)}
+    assert ours - {"hybridnav", "hybridnav.pretrained"} <= {"hybridnav.errors", "hybridnav.io"}
+
+
+def test_the_rules_see_a_module_loaded_by_string():
+    """Guards the string rule itself: a "module:attribute" string and import_module("…") are both imports."""
+    tree = ast.parse('NETWORKS = {"gbpm": "hybridnav.models.gbpm:GBPM"}\nimportlib.import_module("hybridnav.sim")')
+    assert sorted(m for node in ast.walk(tree) for m in _string_loads(node)) == [
+        "hybridnav.models.gbpm",
+        "hybridnav.sim",
+    ]
 
 
 def test_argparse_lives_in_the_cli_package_only():

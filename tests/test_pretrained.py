@@ -11,8 +11,9 @@ import pytest
 import torch
 
 import hybridnav.pretrained as pretrained
-from hybridnav.checkpoint import WEIGHTS, file_sha256, load_model, save_checkpoint
+from hybridnav.checkpoint import WEIGHTS, load_model, save_checkpoint
 from hybridnav.errors import HybridnavError
+from hybridnav.io import file_sha256
 from hybridnav.models.gbpm import GBPM
 from hybridnav.registry import create
 from hybridnav.source_identity import trained_with, world_generator
@@ -61,7 +62,7 @@ def fake_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def shipped(fake_run: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from hybridnav.pretrained.export import export
+    from hybridnav.train.export import export
 
     dest = tmp_path_factory.mktemp("shipped")
     export(fake_run, dest, fp16=True)
@@ -90,7 +91,7 @@ def test_export_writes_each_checkpoint_with_where_it_came_from(fake_run: Path, s
 
 
 def test_export_refuses_a_near_constant_gbpm_before_writing_anything(fake_run: Path, tmp_path: Path):
-    from hybridnav.pretrained.export import export
+    from hybridnav.train.export import export
 
     run = tmp_path / "run"
     shutil.copytree(fake_run, run)
@@ -103,7 +104,7 @@ def test_export_refuses_a_near_constant_gbpm_before_writing_anything(fake_run: P
 
 
 def test_export_only_replaces_the_named_models_and_keeps_the_rest(fake_run: Path, tmp_path: Path):
-    from hybridnav.pretrained.export import export
+    from hybridnav.train.export import export
 
     dest = tmp_path / "shipped"
     before = export(fake_run, dest, fp16=True)["checkpoints"]
@@ -122,7 +123,7 @@ def test_export_only_replaces_the_named_models_and_keeps_the_rest(fake_run: Path
 
 
 def test_fp16_storage_halves_the_weights_and_changes_outputs_by_rounding_only(fake_run: Path, shipped: Path):
-    from hybridnav.pretrained.export import export
+    from hybridnav.train.export import export
 
     full = shipped.parent / "shipped-fp32"
     export(fake_run, full, fp16=False)
@@ -205,7 +206,7 @@ def test_loading_is_quiet_when_nothing_changed(fake_run: Path, tmp_path: Path, c
 
 
 def test_a_shipped_checkpoint_names_the_command_that_retrains_the_set(fake_run: Path, shipped: Path, capsys):
-    from hybridnav.pretrained.export import RETRAIN
+    from hybridnav.train.export import RETRAIN
 
     config = json.loads((shipped / "viking" / "config.json").read_text())
     assert config["retrain"] == RETRAIN

@@ -37,8 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     choose_gl_backend()
-    # OpenMP's default busy-waiting keeps idle threads spinning; on this project's shared 2-core CPU that
-    # made a training batch about 15x slower. Set before any command imports torch; a user's value wins.
+    # OpenMP's default busy-waiting keeps idle threads spinning, which on a CPU shared with other work made a
+    # training batch many times slower (docs/speed.md, "Costs the code is built around"). Set before any command imports
+    # torch; a user's value wins.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     args = build_parser().parse_args(argv)
     try:

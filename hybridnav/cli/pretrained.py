@@ -9,7 +9,6 @@ the manifest recorded.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -83,20 +82,23 @@ def _terrain(doc: dict[str, Any]) -> str:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from hybridnav.pretrained import MANIFEST, ROOT
-    from hybridnav.pretrained.export import export
+    from hybridnav.pretrained import ROOT
+    from hybridnav.train.export import export
 
     run = Path(args.run)
-    doc = export(run, ROOT, fp16=not args.fp32, only=tuple(args.only or ()))
-    check = run / "pretrained-check"
-    data = generate_check_set(args.parser, check / "data", _terrain(doc))
-    doc["check"] = {
-        "generate": [*CHECK_GENERATE, "--world-param", f'terrain="{_terrain(doc)}"'],
-        "far_close": check_figures(data, _local_models(doc), check / "table1"),
-    }
-    if "gbpm" in doc["checkpoints"]:  # export has written the manifest the shipped GBPM now loads through
-        doc["check"]["map"] = {"worlds": list(MAP_CHECK_WORLDS), **check_map(_terrain(doc))}
-    (ROOT / MANIFEST).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+
+    def check(doc: dict[str, Any]) -> dict[str, Any]:
+        folder = run / "pretrained-check"
+        data = generate_check_set(args.parser, folder / "data", _terrain(doc))
+        figures: dict[str, Any] = {
+            "generate": [*CHECK_GENERATE, "--world-param", f'terrain="{_terrain(doc)}"'],
+            "far_close": check_figures(data, _local_models(doc), folder / "table1"),
+        }
+        if "gbpm" in doc["checkpoints"]:
+            figures["map"] = {"worlds": list(MAP_CHECK_WORLDS), **check_map(_terrain(doc))}
+        return figures
+
+    doc = export(run, ROOT, fp16=not args.fp32, only=tuple(args.only or ()), check=check)
     total = sum(e["bytes"] for e in doc["checkpoints"].values())
     print(f"shipped {len(doc['checkpoints'])} checkpoints from {run} in {ROOT} ({total / 1e6:.1f} MB)")
     return run_list(args)
@@ -104,7 +106,8 @@ def run_export(args: argparse.Namespace) -> int:
 
 def verify_shipped() -> list[str]:
     """One line per shipped checkpoint: its hash against the manifest, and whether it rebuilds and loads."""
-    from hybridnav.checkpoint import WEIGHTS, file_sha256, verify_checkpoint
+    from hybridnav.checkpoint import WEIGHTS, verify_checkpoint
+    from hybridnav.io import file_sha256
     from hybridnav.pretrained import PREFIX, ROOT, manifest
 
     lines = []

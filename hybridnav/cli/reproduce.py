@@ -9,7 +9,6 @@ time goes into DIR/reproduce.json as it finishes, summed over the runs that work
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -19,8 +18,8 @@ from typing import Any
 
 from hybridnav.cli.params import count, count_or_zero
 from hybridnav.config import dump_toml, load_toml
-from hybridnav.data.files import atomic_write
 from hybridnav.errors import HybridnavError
+from hybridnav.io import atomic_write, read_json, write_json
 from hybridnav.outputs import check_output_dir
 from hybridnav.pretrained import PREFIX, manifest
 from hybridnav.source_identity import checkout_commit
@@ -192,7 +191,8 @@ class StageLog:
 
     def __init__(self, out: Path, plan_name: str, plan: Plan, seed: int, terrain: str) -> None:
         self.path = out / "reproduce.json"
-        previous = json.loads(self.path.read_text(encoding="utf-8")) if self.path.is_file() else {}
+        fix = f"delete it to run the plan from its start, or give another --out than {out}"
+        previous = read_json(self.path, fix) if self.path.is_file() else {}
         same = previous.get("plan") == plan_name and previous.get("seed") == seed and previous.get("terrain") == terrain
         self.doc: dict[str, Any] = {
             "plan": plan_name,
@@ -222,7 +222,7 @@ class StageLog:
     def save(self, **extra: Any) -> None:
         self.doc.update(extra)
         self.doc["total_wall_s"] = round(sum(s["wall_s"] for s in self.doc["stages"].values()), 1)
-        self.path.write_text(json.dumps(self.doc, indent=2), encoding="utf-8")
+        write_json(self.path, self.doc, sort_keys=False)
 
 
 def _generate(data: Path, plan: Plan, seed: int, terrain: str) -> list[str]:

@@ -64,9 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--bf16",
         action="store_true",
-        help="bf16 autocast, with channels_last (1.2-2.5x faster at the "
-        "paper's sizes on an AMX CPU, no gain at the cpu profile's; refused on a CPU without bf16 "
-        "instructions; lower precision; docs/speed.md)",
+        help="bf16 autocast, with channels_last (faster at the paper's sizes on a CPU with AMX, no gain at "
+        "the cpu profile's; refused on a CPU without bf16 instructions; lower precision; docs/speed.md)",
     )
     p.add_argument(
         "--channels-last",

@@ -11,8 +11,8 @@ Every backend solves the same problem (one formulation, built here once):
 The heading reference θ̂ arrives already unwrapped next to the robot's yaw (the tracker does it), so
 the quadratic heading term never sees a 2π jump. Parameters are p = [x0 (3), u_{−1} (2), ref (N×3)].
 
-Backends (names for `MPCTracker(solver=...)`; measured medians are in hybridnav/control/mpc.py):
-- "opti-ipopt": Opti + IPOPT, the reference (4.4 ms median on this project's machine, docs/facts.md).
+Backends (names for `MPCTracker(solver=...)`; their measured solve times are in docs/speed.md, "MPC backends"):
+- "opti-ipopt": Opti + IPOPT, the reference.
 - "ipopt": nlpsol + IPOPT on the expanded SX problem, warm-started primal.
 - "fatrop": the structure-exploiting interior point; variables declared stage by stage
   (x_0, u_0, x_1, …, x_N), gap constraints x_{k+1} − f(x_k, u_k) followed by the stage's path
@@ -207,7 +207,7 @@ class SqpSolver(_MultipleShootingNLP):
 
 
 class OptiIpoptSolver(MPCSolver):
-    """The reference: how the problem reads when written naively with Opti (4.4 ms, docs/facts.md)."""
+    """The reference: how the problem reads when written naively with Opti (its solve time: docs/facts.md)."""
 
     def __init__(self, spec: MPCSpec) -> None:
         super().__init__(spec)

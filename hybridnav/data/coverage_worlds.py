@@ -28,7 +28,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from hybridnav.data.files import atomic_write, dataset_files
+from hybridnav.data.files import dataset_files
 from hybridnav.data.generate import MANIFEST, read_manifest
 from hybridnav.data.map_routes import ROUTES_DIR, read_routes
 from hybridnav.data.raster_io import read_grid_json, read_rgb, write_raster_png
@@ -36,6 +36,7 @@ from hybridnav.data.recon import EXTRAS
 from hybridnav.data.segments import valid_latlon
 from hybridnav.data.split import load_or_create_split, split_group
 from hybridnav.errors import HybridnavError, where
+from hybridnav.io import atomic_write
 from hybridnav.progress import progress
 from hybridnav.types import RasterMap
 

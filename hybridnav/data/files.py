@@ -1,33 +1,21 @@
-"""Finding dataset files and writing them so an interrupted job never leaves a half file."""
+"""Finding dataset files, and reading the usable trajectories out of them."""
 
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from hybridnav.errors import HybridnavError
+
+# data/generate.py imports atomic_write from here: its source is part of the world-generator hash, so it keeps
+# its import line and the one writer lives in hybridnav.io.
+from hybridnav.io import atomic_write as atomic_write
 from hybridnav.progress import progress
 from hybridnav.types import Trajectory
 
 log = logging.getLogger(__name__)
 PROGRESS_MIN_UNITS = 50  # below this, reading is quick and a bar would be noise
-
-PARTIAL_SUFFIX = ".partial"
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Run write(tmp) then rename tmp onto path: readers see the old file or the whole new one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + PARTIAL_SUFFIX)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def dataset_files(path: str | Path, patterns: tuple[str, ...], what: str) -> list[Path]:

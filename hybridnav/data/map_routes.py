@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from hybridnav.data.explore import ExploreConfig, PlanningGrid
-from hybridnav.data.files import atomic_write
 from hybridnav.errors import HybridnavError
+from hybridnav.io import atomic_write
 from hybridnav.types import RasterMap
 
 ROUTES_DIR = "map_routes"

@@ -14,8 +14,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from hybridnav.data.files import atomic_write
 from hybridnav.errors import HybridnavError, where
+from hybridnav.io import atomic_write, read_json
 from hybridnav.types import GeoReference, RasterMap
 
 
@@ -34,12 +34,7 @@ def raster_meta(raster: RasterMap) -> dict[str, Any]:
 
 def read_grid_json(path: Path) -> tuple[dict[str, Any], float, float, float, GeoReference | None]:
     """(whole JSON, resolution, x_min, y_max, georef) of a grid sidecar, every key checked."""
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise HybridnavError(f"{path}: unreadable grid JSON ({exc.__class__.__name__}); fix or delete it") from exc
-    if not isinstance(meta, dict):
-        raise HybridnavError(f"{path}: expected a JSON object with resolution, x_min, y_max")
+    meta = read_json(path, "fix or delete it (a JSON object with resolution, x_min, y_max)")
     values = []
     for key in ("resolution", "x_min", "y_max"):
         value = meta.get(key)

@@ -21,11 +21,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from hybridnav.data.files import atomic_write, dataset_files, usable_trajectories
+from hybridnav.data.files import dataset_files, usable_trajectories
 from hybridnav.data.images import decode_jpeg, resize_depth, resize_rgb
 from hybridnav.data.segments import cut, describe_cut, valid_latlon
 from hybridnav.errors import HybridnavError, where
 from hybridnav.interfaces import Dataset
+from hybridnav.io import atomic_write
 from hybridnav.types import CameraModel, GeoReference, Trajectory
 
 log = logging.getLogger(__name__)

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridnav.data.files import atomic_write
 from hybridnav.errors import HybridnavError
+from hybridnav.io import atomic_write, read_json
 
 log = logging.getLogger("hybridnav.data")
 
@@ -93,8 +93,8 @@ def _carve_validation(path: Path, split: Split) -> Split:
 
 def _read(path: Path) -> tuple[Split, bool]:
     """The saved split, and whether its validation list had to be carved out now (the file is then rewritten)."""
+    raw = read_json(path, "delete it to create a new split")
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
         split = Split(
             list(raw["train"]),
             list(raw.get("val", [])),

@@ -4,9 +4,8 @@ Why: at batch 1 on a CPU, PyTorch's eager mode spends most of a small network's 
 arithmetic. It dispatches every operator from Python, keeps BatchNorm as its own pass, and sends the
 1×1 and 3×3 convolutions of a one-image batch to its generic im2col path. ONNX Runtime folds
 BatchNorm into the convolutions, fuses the activations, and runs the convolutions through
-pre-packed MLAS kernels. On this project's 2-core CPU, one thread, it runs LBPM's trunk and lift at
-128×96 in 3.7 ms, where eager mode takes 11.1 ms, and the MobileNet goal encoder in 1.8 ms against
-6.4 ms (docs/speed.md).
+pre-packed MLAS kernels, so the same parts run several times faster than in eager mode (measured per part
+in docs/speed.md, "The LBPM decision step").
 
 The exported graph is a copy of the weights at export time. Whoever holds it drops it when the
 weights change, just as the LBPM feature cache does. Export uses PyTorch's TorchScript-based ONNX
@@ -40,8 +39,8 @@ class ExportedGraph:
     Dimension 0 of every input and output is left free, so one graph serves any batch of frames. The
     session runs in the calling thread by default (`threads = 1`). At batch 1 a second thread buys little,
     and beside torch's OpenMP threads, which spin after each parallel region unless OMP_WAIT_POLICY=PASSIVE,
-    ONNX Runtime's own pool fights them for the cores: LBPM's step took 68-84 ms instead of 11 ms with both
-    pools at 2 threads on this project's 2-core CPU (docs/speed.md).
+    ONNX Runtime's own pool fights them for the cores, and a step with both pools at 2 threads took several
+    times as long as with one (docs/speed.md, "The LBPM decision step").
     """
 
     def __init__(self, module: nn.Module, example: Sequence[torch.Tensor], name: str, threads: int = 1) -> None:

@@ -3,16 +3,16 @@ encodings across steps, so that a frame is encoded once.
 
 Everything LBPM computes from ONE frame (the per-frame BEV stem output, its BEV summary while an episode is
 recorded, and the goal's encoding where the goal encoder reads one, see GoalEncoder.goal_cache) is kept in an
-LRU keyed by the caller's frame id, or by a digest of the image bytes when no id is given. A step with a
-sliding context window and a fixed goal then runs the trunk, lift and pooling on the new frame only. Cached
-encodings are only valid for the weights they came from, so LBPM clears the cache whenever those change.
+LRU (hybridnav.lru.LRUCache) keyed by the caller's frame id, or by a digest of the image bytes when no id is
+given. A step with a sliding context window and a fixed goal then runs the trunk, lift and pooling on the new
+frame only. Cached encodings are only valid for the weights they came from, so LBPM clears the cache whenever
+those change.
 """
 
 from __future__ import annotations
 
 import hashlib
-from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Hashable
 from typing import NamedTuple
 
 import torch
@@ -50,41 +50,6 @@ class CachedFrame(NamedTuple):
         """This frame, whose pixels are `image` (1, 3, H, W), as a batch of one for a goal encoder."""
         code, pooled = (None if t is None else t.unsqueeze(0) for t in (self.code, self.pooled))
         return FrameEncoding(image, code, pooled)
-
-
-class FrameCache:
-    """Least recently used CachedFrames by FrameKey; the hit and miss counts show what a step re-encoded."""
-
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self.entries: OrderedDict[FrameKey, CachedFrame] = OrderedDict()
-        self.stats = {"hits": 0, "misses": 0}
-
-    def __len__(self) -> int:
-        return len(self.entries)
-
-    def clear(self) -> None:
-        self.entries.clear()
-
-    def lookup(self, keys: list[FrameKey], encode: Callable[[list[int]], dict[int, CachedFrame]]) -> list[CachedFrame]:
-        """The entries of `keys`; encode(positions in `keys`) is called once, for the keys not cached."""
-        missing = [i for i, k in enumerate(keys) if k not in self.entries]
-        self.stats["hits"] += len(keys) - len(missing)
-        self.stats["misses"] += len(missing)
-        fresh = encode(missing) if missing else {}
-        out = []
-        for i, k in enumerate(keys):
-            if i in fresh:
-                value = fresh[i]
-                if self.size:
-                    self.entries[k] = value
-            else:
-                value = self.entries[k]
-                self.entries.move_to_end(k)
-            out.append(value)
-        while len(self.entries) > self.size:
-            self.entries.popitem(last=False)
-        return out
 
 
 def frame_digest(frame: torch.Tensor) -> str:

@@ -248,10 +248,12 @@ class GBPMGlobalModel(GlobalModel):
     """The `gbpm` global model: a trained GBPM checkpoint run tile by tile over the overhead map.
 
     Episodes in one world share the overhead map, so the last prediction is cached by content.
-    bf16 runs the U-Net under bf16 autocast in channels_last (about 2x faster on an AMX CPU,
-    probabilities within ~1e-3 of fp32; benchmarks/bench_gbpm.py); it is refused on a device without
-    bf16 arithmetic (hybridnav.precision).
+    bf16 runs the U-Net under bf16 autocast in channels_last (faster on a CPU with AMX, probabilities within
+    ~1e-3 of fp32: docs/speed.md, benchmarks/bench_gbpm.py); it is refused on a device without bf16
+    arithmetic (hybridnav.precision).
     """
+
+    network = GBPM  # what a "network" checkpoint named gbpm holds (hybridnav.checkpoint.NETWORKS)
 
     def __init__(
         self,

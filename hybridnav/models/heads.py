@@ -1,7 +1,7 @@
-"""Output heads and losses shared by every local model (LBPM, GNM, ViKiNG).
+"""Output heads and losses shared by every learned local model (LBPM, GNM, ViKiNG, ViNT, NoMaD).
 
 They live here, not in one model, so the paper's model and its baselines decode and score
-waypoints identically: a difference in Table I then comes from the models, not the plumbing.
+waypoints and distances identically: a difference in Table I then comes from the models, not the plumbing.
 """
 
 from __future__ import annotations
@@ -11,13 +11,28 @@ from typing import Annotated, Any
 import numpy as np
 import torch
 import torch.nn.functional as F
+from torch import nn
 
 from hybridnav.errors import HybridnavError
 from hybridnav.schema import Range
 
-# The distance heads of GNM and ViKiNG predict (d − mean) / std; the published models are mean 0, std 1.
+# The distance heads predict (d − mean) / std; the published models are mean 0, std 1.
 DistanceMean = Annotated[float, Range(ge=0, le=100, why="temporal steps the distance head's zero stands for")]
 DistanceStd = Annotated[float, Range(gt=0, le=100, why="temporal steps one unit of the distance head stands for")]
+
+
+class DistanceHead(nn.Linear):
+    """The last layer of a distance head: features (B, F) → temporal distance (B,) in steps, mean + std · Wz + b.
+
+    A Linear itself, not a module holding one, so that its weights keep the state-dict keys of the published
+    layouts (GNM's `distance_head.weight`, NoMaD's `distance_net.4.weight`) and every shipped checkpoint loads."""
+
+    def __init__(self, features: int, mean: float = 0.0, std: float = 1.0) -> None:
+        super().__init__(features, 1)
+        self.mean, self.std = mean, std
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.mean + self.std * super().forward(z).squeeze(-1)
 
 
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -47,13 +47,24 @@ from hybridnav.bev.pooling import PatchPlan, PoolPlan, bev_pool, patch_plan, poo
 from hybridnav.camera import FrontCameraSpec
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
+from hybridnav.lru import LRUCache
 from hybridnav.models.efficientnet import EfficientNetTrunk
 from hybridnav.models.export import ExportableModule
-from hybridnav.models.frame_cache import CachedFrame, FrameCache, FrameEncoder, FrameKey, frame_digest
+from hybridnav.models.frame_cache import CachedFrame, FrameEncoder, FrameKey, frame_digest
 from hybridnav.models.goal_encoders import GOAL_ENCODERS, FrameEncoding, GoalEncoderSizes, bev_fusion, split_bev_fusion
 from hybridnav.models.heads import actions_from_raw, check_frames, propose_frames
 from hybridnav.models.vib import GaussianLatent, kl_to_standard_normal
-from hybridnav.schema import Count, ImageSize, NonNegative, NonNegativeInt, Positive, Range, WidthMult, checked
+from hybridnav.schema import (
+    Count,
+    ImageSize,
+    NonNegative,
+    NonNegativeInt,
+    Positive,
+    Range,
+    WidthMult,
+    checked,
+    constructor_kwargs,
+)
 from hybridnav.types import CameraModel, Candidates, DecisionInput
 
 LIFT_STRIDE = 8
@@ -108,7 +119,7 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
             )
         if coverage_samples == 1:
             raise HybridnavError("lbpm: key 'coverage_samples' = 1 draws no pair to compare; use 0 (off) or >= 2")
-        self._config = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        self._config = constructor_kwargs(locals())
         self._config["trunk_weights"] = None  # a checkpoint carries the trained trunk itself
         self.context_size, self.horizon = context_size, horizon
         self.image_width, self.image_height = image_width, image_height
@@ -151,7 +162,7 @@ class LBPM(ExportableModule, nn.Module, LearnedLocalModel):
         self.posterior = GaussianLatent(2 * embed_dim, latent_dim)
         self.decoder = nn.Sequential(nn.Linear(embed_dim + latent_dim, 256), nn.SiLU(), nn.Linear(256, 256), nn.SiLU())
         self.head = nn.Linear(256, 1 + 4 * horizon + 2)
-        self._cache = FrameCache(cache_size)
+        self._cache: LRUCache[FrameKey, CachedFrame] = LRUCache(cache_size)
 
     def config(self) -> dict[str, Any]:
         return dict(self._config)

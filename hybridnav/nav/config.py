@@ -50,12 +50,12 @@ class StackConfig:
     local_precision: str = "fp32"
     """"bf16" runs a torch local model's decision step under bf16 autocast in channels_last (CPU AMX, CUDA),
     candidates within about 1 cm of fp32. Refused on a CPU without bf16 instructions (AVX512-BF16 or AMX),
-    where it ran 10x slower than fp32 (docs/speed.md)."""
+    where it runs emulated and many times slower than fp32 (docs/speed.md)."""
     local_runtime: str = "auto"
-    """What runs the local planner's decision step: "torch" (eager), "onnxruntime" (its convolutions as exported
-    ONNX graphs, CPU, fp32: LBPM's step 2-3x faster, GNM's and ViKiNG's 3-10x, candidates within 1e-5 m,
-    docs/speed.md), or "auto": onnxruntime where the planner can export itself (lbpm, gnm, viking) and runs on
-    the CPU in fp32, torch otherwise."""
+    """What runs the local planner's decision step: "torch" (eager), "onnxruntime" (its convolutions as exported ONNX
+    graphs, CPU, fp32: several times faster than eager, candidates within 1e-5 m; docs/speed.md), or "auto":
+    onnxruntime where the planner can export itself (lbpm, gnm, viking) and runs on the CPU in fp32, torch
+    otherwise."""
 
     def __post_init__(self) -> None:
         if self.local_precision not in PRECISIONS:

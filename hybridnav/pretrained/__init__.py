@@ -10,11 +10,11 @@ plan, epoch, data recipe and commit, and its validation and Table I figures (doc
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from hybridnav.errors import HybridnavError
+from hybridnav.io import read_json
 
 PREFIX = "pretrained:"
 ROOT = Path(__file__).resolve().parent
@@ -32,10 +32,7 @@ def manifest(root: Path | None = None) -> dict[str, Any]:
     path = (root or ROOT) / MANIFEST
     if not path.is_file():
         return {"format": FORMAT, "checkpoints": {}}
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except ValueError as exc:
-        raise HybridnavError(f"{path}: not valid JSON ({exc}); reinstall hybridnav or rerun the export") from exc
+    doc = read_json(path, "reinstall hybridnav or rerun the export")
     if doc.get("format") != FORMAT or not isinstance(doc.get("checkpoints"), dict):
         raise HybridnavError(f"{path}: key 'format' is not '{FORMAT}'; reinstall hybridnav or rerun the export")
     return doc

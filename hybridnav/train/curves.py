@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from hybridnav.data.files import atomic_write
+from hybridnav.io import atomic_write
 
 CSV_NAME, PNG_NAME, RRD_NAME = "curves.csv", "curves.png", "curves.rrd"
 # Per-epoch metrics that are not losses: shares in [0, 1] and errors in their own units, each in a panel.

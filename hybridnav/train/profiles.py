@@ -77,7 +77,7 @@ def plugin_sizes(model: str, profile: str) -> dict[str, Any]:
 PROFILES: dict[str, Profile] = {
     # Dual-BEV Nav, Sec. IV: Adam, lr 5e-4, batch 32, 30 epochs; published model sizes.
     "paper": Profile("paper", epochs=30, batch_size=32, lr=5e-4, max_train_samples=None, max_val_samples=None),
-    # Seconds on a 2-core CPU, for tests: narrow encoders, a few dozen samples, 2 epochs. Not for tables.
+    # Seconds on a CPU, for tests: narrow encoders, a few dozen samples, 2 epochs. Not for tables.
     "tiny": Profile(
         "tiny",
         epochs=2,
@@ -141,10 +141,10 @@ PROFILES["quick"] = Profile(
 
 # `hybridnav reproduce --plan cpu`: models that learn within an hour on 2 CPU cores, data, tables and
 # closed loop included (docs/reproducing.md has the measured stage times and what each choice buys).
-# - 64×48 frames: the trunk is most of a training step, and at 128×96 it costs 2.5–3× as much; GNM's
-#   own configs already train at 85×64.
-# - width 0.5 encoders and the calibrated GNM sizes (last_channel 256, encodings 128), which reached
-#   95% far/close on this CPU in 8 epochs at lr 1e-3.
+# - 64×48 frames: the trunk is most of a training step, and 128×96 costs several times as much (docs/reproducing.md);
+#   GNM's own configs already train at 85×64.
+# - width 0.5 encoders and the calibrated GNM sizes (last_channel 256, encodings 128), the ones that learnt
+#   far/close best in the probes of docs/reproducing.md at lr 1e-3.
 # - lr 1e-3 with a cosine schedule: the constant rate made GNM's test loss jump mid-run.
 # - batches of runs of 8 consecutive samples, so a batch encodes about 75 distinct frames, not ~200.
 # - LBPM: the goal stacked with the current view in the posterior (ViKiNG's q(z | o_w, o_t)), BEV layers
@@ -153,16 +153,19 @@ PROFILES["quick"] = Profile(
 #   the best-of-16 prior coverage loss, so exploration candidates differ in direction, not just length.
 # - GNM and ViKiNG: the distance loss weighted 0.1 instead of the published 0.01, and the distance head
 #   normalised (it predicts (d − 10) / 5 steps). With the published weights their distance heads sat at the
-#   labels' variance for most of the hour, and when they left it decided their Table I rows (issue 20);
+#   labels' variance for most of the hour, and when they left it decided their Table I rows;
 #   docs/reproducing.md has the probes that chose this.
-# - channels_last in fp32: 1.10–1.25× faster steps on this CPU (benchmarks/bench_train_step.py --breakdown),
-#   which pays for the baselines' extra epochs (a 10-epoch GNM probe peaked at epoch 6 and then overfitted).
+# - channels_last in fp32: faster steps for the same figures (docs/speed.md, "Where a training step's time goes";
+#   benchmarks/bench_train_step.py --breakdown), which pays for the baselines' extra epochs (a 10-epoch GNM probe
+#   peaked at epoch 6 and then overfitted).
 # - epochs: the hour goes where it buys most (docs/reproducing.md): LBPM still rose at its last epoch in
 #   every measured run, and the baselines climb for longer than their old 5–6 epochs allowed.
 _CPU_SIZES = {"width_mult": 0.5, "image_width": 64, "image_height": 48}
 _CPU_DISTANCE = {"distance_weight": 0.1, "distance_mean": 10.0, "distance_std": 5.0}
-# ViNT and NoMaD (issue 21): not yet in the cpu plan, and these sizes are not calibrated by a run. The encoders
-# are the baselines' (width 0.5, depth 0.5, a 256-channel head as GNM's last_channel, encoding 128). ViNT takes
+# ViNT and NoMaD: the cpu plan trains them with --extended (the shipped ones came from it), at sizes taken from
+# the baselines rather than calibrated by probes of their own. The encoders are the baselines' (width 0.5, depth
+# 0.5, head_channels 512 at width 1, which width 0.5 makes a 256-channel head as GNM's last_channel, encoding
+# 128). ViNT takes
 # GNM's distance fix as it is (α·w = 0.05). NoMaD's loss weighs distance by α = 1e-4; distance_weight 5000
 # makes α·w = 0.5 on the same normalised head: on tests/test_vint_nomad.py's toy drives α·w = 0.05 left its
 # distance unlearnt in two seeds of three and 0.5 learnt it in every seed tried. Both train the profile's 5 epochs.

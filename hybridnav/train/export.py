@@ -15,23 +15,16 @@ import json
 import os
 import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import torch
 from safetensors.torch import load_file, save_file
 
-from hybridnav.checkpoint import (
-    CONFIG,
-    TRAINER,
-    WEIGHTS,
-    file_sha256,
-    kept_epoch_record,
-    read_config,
-    resolve,
-    trainer_info,
-)
+from hybridnav.checkpoint import CONFIG, TRAINER, WEIGHTS, kept_epoch_record, read_config, resolve, trainer_info
 from hybridnav.errors import HybridnavError
+from hybridnav.io import file_sha256, read_json, write_json
 from hybridnav.map_checks import constant_map_problem
 from hybridnav.pretrained import FORMAT, MANIFEST, PREFIX
 from hybridnav.source_identity import checkout_commit
@@ -40,15 +33,6 @@ SHIPPED = ("lbpm", "gnm", "viking", "vint", "nomad", "gbpm")  # what a cpu plan 
 RETRAIN = "hybridnav reproduce --plan cpu --extended --out runs/cpu && hybridnav pretrained export --run runs/cpu"
 _TRAINER_KEYS = ("epoch", "epochs", "seed", "selection", "settings")  # what provenance reads; not the optimiser
 _WORLD = re.compile(r"world(\d+)_traj")
-
-
-def _json(path: Path, what: str) -> dict[str, Any]:
-    if not path.is_file():
-        raise HybridnavError(f"{path}: missing; {what}")
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except ValueError as exc:
-        raise HybridnavError(f"{path}: not valid JSON ({exc}); {what}") from exc
 
 
 def _commit(run: Path, log: dict[str, Any], stage: str) -> str | None:
@@ -63,7 +47,7 @@ def _table1_rows(run: Path) -> dict[str, Any]:
     for folder in ("table1-extended", "table1"):
         path = run / folder / "table1.json"
         if path.is_file():
-            rows = _json(path, "rerun the plan's Table I stage").get("rows", {})
+            rows = read_json(path, "rerun the plan's Table I stage").get("rows", {})
             return {row["registry_name"]: row for row in rows.values()}
     return {}
 
@@ -84,7 +68,7 @@ def _gbpm_data(run: Path, recipe: dict[str, Any]) -> dict[str, Any]:
     """GBPM's manifest `data` from map_worlds.json beside its checkpoint: its own worlds (route-only worlds train
     it and the split's test worlds never reach it, so the local models' split would misstate them) and the
     recipe plus how its map routes were driven."""
-    sides = _json(run / "gbpm" / "map_worlds.json", "retrain GBPM with this version (`hybridnav train gbpm`)")
+    sides = read_json(run / "gbpm" / "map_worlds.json", "retrain GBPM with this version (`hybridnav train gbpm`)")
     worlds = {"train": sorted(sides.get("train", [])), "val": sorted(sides.get("val", [])), "test": []}
     return {"recipe": {**recipe, "map_routes": sides.get("map_routes", [])}, "world_seeds": worlds}
 
@@ -114,19 +98,32 @@ def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     return meta
 
 
-def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dict[str, Any]:
+def write_manifest(dest: Path, doc: dict[str, Any]) -> None:
+    """The one writer of the shipped set's manifest.json (atomically: a reader sees the old or the new one)."""
+    write_json(dest / MANIFEST, doc, newline=True)
+
+
+def export(
+    run: Path,
+    dest: Path,
+    fp16: bool,
+    only: tuple[str, ...] = (),
+    check: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+) -> dict[str, Any]:
     """Replace the shipped set in `dest` with `run`'s chosen checkpoints; returns the manifest written.
 
     `only` replaces just those models and keeps every other shipped entry as it was (its weights and its
-    manifest record), so one retrained model can be shipped without retraining the rest."""
-    log = _json(run / "reproduce.json", f"{run} is not a finished `hybridnav reproduce` run")
+    manifest record), so one retrained model can be shipped without retraining the rest. `check(manifest)`
+    scores the new set on the check set (`hybridnav pretrained check --figures` compares against it): it runs
+    once the manifest is written, since it loads the set through it, and its result is the manifest's "check"."""
+    log = read_json(run / "reproduce.json", f"{run} is not a finished `hybridnav reproduce` run")
     if log.get("plan") != "cpu":
         raise HybridnavError(
             f"{run / 'reproduce.json'}: key 'plan' is {log.get('plan')!r}; the shipped set comes from the cpu plan "
             f"(`{RETRAIN}`)"
         )
-    data = _json(run / "data" / "manifest.json", "the run's data folder is incomplete")
-    split = _json(run / "data" / "split.json", "train a model on the run's data first")
+    data = read_json(run / "data" / "manifest.json", "the run's data folder is incomplete")
+    split = read_json(run / "data" / "split.json", "train a model on the run's data first")
     table1 = _table1_rows(run)
     unknown = sorted(set(only) - set(SHIPPED))
     if unknown:
@@ -137,7 +134,7 @@ def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dic
         raise HybridnavError(f"{run}: no trained model folder for {', '.join(missing)}; run the plan to its end")
     kept = {}
     if only:
-        previous = _json(dest / MANIFEST, "export the whole set first (without --only)")
+        previous = read_json(dest / MANIFEST, "export the whole set first (without --only)")
         kept = {m: e for m, e in previous.get("checkpoints", {}).items() if m not in found}
     if "gbpm" in found:
         problem = constant_map_problem(run / "gbpm")
@@ -181,5 +178,8 @@ def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dic
             },
         }
     doc = {"format": FORMAT, "retrain": RETRAIN, "checkpoints": {**kept, **entries}}
-    (dest / MANIFEST).write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    write_manifest(dest, doc)
+    if check is not None:
+        doc["check"] = check(doc)
+        write_manifest(dest, doc)
     return doc
