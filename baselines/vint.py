@@ -180,6 +180,7 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
                 "model is not reproduced); give it a goal image, or use nomad/lbpm/viking for exploration"
             )
         obs, goal_stack = propose_inputs(self, decision, "vint")
+        assert goal_stack is not None  # a goal image was given, checked above
         with self.evaluating():
             obs_tokens = cached_tokens(self.token_cache, obs, decision.frame_ids, lambda f: self.run_part("obs", f))
             tokens = torch.cat([obs_tokens[None], self.run_part("goal", goal_stack)[:, None]], dim=1)

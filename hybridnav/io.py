@@ -20,7 +20,7 @@ from hybridnav.errors import HybridnavError
 PARTIAL_SUFFIX = ".partial"  # a file being written; never read, removed when the write fails
 
 
-def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
     """Run write(tmp), flush tmp to disk, then rename it onto path (the parent folder is made if missing)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -44,7 +44,7 @@ def defining_modules(factory: Any) -> list[str]:
 
 def module_hashes(factory: Any) -> dict[str, str]:
     """{module: sha256 of its source} for `factory`'s defining modules."""
-    return {m: source_hash(sys.modules[m].__file__) for m in defining_modules(factory)}
+    return {m: source_hash(str(sys.modules[m].__file__)) for m in defining_modules(factory)}
 
 
 @cache

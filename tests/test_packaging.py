@@ -48,3 +48,18 @@ def test_experiment_configs_ship_as_package_data():
     from importlib.resources import files
 
     assert (files("hybridnav.eval") / "configs" / "reproduce-quick.toml").is_file()
+
+
+def test_the_type_checker_lists_name_real_modules_once():
+    """mypy silently accepts an override for a module that no longer exists, so a renamed module would leave the
+    lists (and the count in docs/architecture.md) describing code that is gone."""
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    package_dir = cfg["tool"]["setuptools"]["package-dir"]
+    ours = [m for o in cfg["tool"]["mypy"]["overrides"] for m in o["module"] if m.startswith("hybridnav")]
+    assert len(ours) == len(set(ours)), "a module is in two mypy lists"
+    missing = [
+        m
+        for m in ours
+        if not (_folder(m, package_dir).with_suffix(".py").is_file() or _folder(m, package_dir).is_dir())
+    ]
+    assert missing == []

@@ -75,6 +75,8 @@ class TokenTransformer(nn.Module):
     keep (B, T), optional: 1 for a token others may attend to, 0 for a masked one (its own output is still
     computed, as nn.TransformerEncoder's src_key_padding_mask does; callers drop it afterwards)."""
 
+    positions: torch.Tensor
+
     def __init__(self, dim: int, tokens: int, layers: int, heads: int, ff_factor: int, dropout: float) -> None:
         super().__init__()
         self.register_buffer("positions", sinusoidal_positions(tokens, dim)[None], persistent=False)

@@ -140,7 +140,9 @@ def export(
         problem = constant_map_problem(run / "gbpm")
         if problem:
             raise HybridnavError(f"pretrained export refuses it: {problem}")
-    recipe = {k: data[k] for k in ("seed", "steps", "world", "world_params", "trajectories_per_world") if k in data}
+    recipe: dict[str, Any] = {
+        k: data[k] for k in ("seed", "steps", "world", "world_params", "trajectories_per_world") if k in data
+    }
     recipe.update({k: data[k] for k in ("explore_params", "world_generator") if k in data})
     gbpm_data = _gbpm_data(run, recipe) if "gbpm" in found else {}  # read before anything is written
     source = {"plan": "cpu", "run": str(run), "terrain": log.get("terrain")}
