@@ -132,7 +132,7 @@ def export(
     if not found or (only and len(found) < len(only)):
         missing = sorted(set(only or SHIPPED) - set(found))
         raise HybridnavError(f"{run}: no trained model folder for {', '.join(missing)}; run the plan to its end")
-    kept = {}
+    kept, previous = {}, {}
     if only:
         previous = read_json(dest / MANIFEST, "export the whole set first (without --only)")
         kept = {m: e for m, e in previous.get("checkpoints", {}).items() if m not in found}
@@ -180,6 +180,8 @@ def export(
             },
         }
     doc = {"format": FORMAT, "retrain": RETRAIN, "checkpoints": {**kept, **entries}}
+    if kept and previous.get("notes"):  # what was said of the entries kept as they were still holds
+        doc["notes"] = previous["notes"]
     write_manifest(dest, doc)
     if check is not None:
         doc["check"] = check(doc)
