@@ -23,7 +23,7 @@ far the onnxruntime and bf16 candidates are from eager fp32's on the same steps.
 
 On a CPU shared with other jobs, set OMP_WAIT_POLICY=PASSIVE: spinning OpenMP workers that lose
 their core stall every parallel region. With PASSIVE, though, every parallel region of a batch-1 step
-wakes a sleeping thread, so at --threads 2 each step is 2-3x slower than at 1 (GNM: 62 ms against 21 ms).
+wakes a sleeping thread, so at --threads 2 each step is slower than at 1 (docs/speed.md, "The LBPM decision step").
 """
 
 from __future__ import annotations

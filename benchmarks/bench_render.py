@@ -1,7 +1,7 @@
 """Front-camera frame rate, overhead-map render time and physics step time of mujoco-outdoor.
 
-Reference runs in the same process: shadows on vs off (REFERENCE: ~144 vs ~25 ms per frame)
-and far-geom culling on vs off (MuJoCo has no frustum culling, so every geom is drawn).
+Reference runs in the same process: shadows on vs off (their measured frame times: docs/speed.md) and far-geom
+culling on vs off (MuJoCo has no frustum culling, so every geom is drawn).
 A frame is timed as step(render=True) minus step(render=False) on the same drive.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_render.py [--size 200] [--frames 200] [--terrain rough]

@@ -21,8 +21,8 @@ choose_gl_backend()
 
 @pytest.fixture(autouse=True, scope="session")
 def one_torch_thread() -> Iterator[None]:
-    """The test nets are tiny: on a 2-core CI box extra OpenMP threads only stall at barriers (10× slower under "
-    "load)."""
+    """The test nets are tiny: on a small shared CI machine extra OpenMP threads only stall at barriers, which
+    made the suite several times slower under load."""
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     yield

@@ -2,8 +2,8 @@
 
 The episodes cover four classical agents (the ceiling, DWA alone, an arc fan with a heuristic and with the
 fusion selector) and all three trackers, on the flat world. Wall-clock timings are left out; every other metric
-must match to 1e-6 (metrics added after the file was written are not compared). Not 1e-9: on another AMD EPYC
-host (2026-12-23) the same code and packages put the ceiling's route episode 4 at a final goal distance
+must match to 1e-6 (metrics added after the file was written are not compared). Not 1e-9: on another host of
+the same CPU family (2026-12-23) the same code and packages put the ceiling's route episode 4 at a final goal distance
 1e-8 m (5e-9 relative) from the stored one, a float-kernel difference between CPUs; any change of behaviour
 moves a metric by far more than 1e-6. Regenerate
 tests/data/fixed_episodes.json only for a change meant to move behaviour, and say so in the commit.
