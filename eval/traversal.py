@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import math
 import weakref
-from collections import OrderedDict
-from typing import Any
 
 import numpy as np
 
@@ -26,6 +24,7 @@ from hybridnav.costmap import cost_to_probability
 from hybridnav.eval.scenarios import ROBOT_CLEARANCE_M, EpisodePlan, FreeSpace
 from hybridnav.eval.specs import ScenarioSpec
 from hybridnav.interfaces import World
+from hybridnav.lru import LRUCache
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.stack import cost_from_probability
 from hybridnav.types import RasterMap
@@ -37,8 +36,8 @@ SLOWEST = 0.05  # speed factors are floored here: a route over ground that stops
 _KEEP = 4  # episodes per world whose traversal a worker keeps
 
 _costs: weakref.WeakKeyDictionary[FreeSpace, RasterMap] = weakref.WeakKeyDictionary()
-_poses: weakref.WeakKeyDictionary[FreeSpace, OrderedDict[bytes, np.ndarray]] = weakref.WeakKeyDictionary()
-_views: weakref.WeakKeyDictionary[World, OrderedDict[bytes, list[np.ndarray]]] = weakref.WeakKeyDictionary()
+_poses: weakref.WeakKeyDictionary[FreeSpace, LRUCache[bytes, np.ndarray]] = weakref.WeakKeyDictionary()
+_views: weakref.WeakKeyDictionary[World, LRUCache[bytes, list[np.ndarray]]] = weakref.WeakKeyDictionary()
 
 
 def driver_cost(space: FreeSpace) -> RasterMap:
@@ -95,15 +94,6 @@ def node_poses(route: np.ndarray, world: World, dt_s: float, speed_m_s: float) -
     return poses
 
 
-def _lru(cache: OrderedDict[bytes, Any], key: bytes, make: Any) -> Any:
-    if key not in cache:
-        cache[key] = make()
-        while len(cache) > _KEEP:
-            cache.popitem(last=False)
-    cache.move_to_end(key)
-    return cache[key]
-
-
 def traversal_poses(plan: EpisodePlan, scenario: ScenarioSpec, world: World, space: FreeSpace) -> np.ndarray:
     """The episode's traversal node poses (N, 3), the same for every agent."""
     key = np.r_[plan.start, plan.goals.reshape(-1), scenario.traversal_dt_s, scenario.traversal_speed_m_s].tobytes()
@@ -111,7 +101,7 @@ def traversal_poses(plan: EpisodePlan, scenario: ScenarioSpec, world: World, spa
     def make() -> np.ndarray:
         return node_poses(driver_route(plan, space), world, scenario.traversal_dt_s, scenario.traversal_speed_m_s)
 
-    return _lru(_poses.setdefault(space, OrderedDict()), key, make)
+    return _poses.setdefault(space, LRUCache(_KEEP)).get(key, make)
 
 
 def traversal_views(world: World, poses: np.ndarray, reset_seed: int) -> list[np.ndarray]:
@@ -125,4 +115,4 @@ def traversal_views(world: World, poses: np.ndarray, reset_seed: int) -> list[np
         return views
 
     key = np.asarray(poses, dtype=np.float64).tobytes() + str(reset_seed).encode()
-    return _lru(_views.setdefault(world, OrderedDict()), key, render)
+    return _views.setdefault(world, LRUCache(_KEEP)).get(key, render)
