@@ -27,7 +27,7 @@ import numpy as np
 
 from hybridnav.eval.agent import Agent, build_agent
 from hybridnav.eval.experiment import import_plugins
-from hybridnav.eval.metrics import episode_metrics, failure_reason
+from hybridnav.eval.outcome import EpisodeOutcome
 from hybridnav.eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
 from hybridnav.eval.specs import AgentSpec, EpisodeTask, ScenarioSpec
 from hybridnav.gl import choose_gl_backend
@@ -81,10 +81,8 @@ def run_episode(
     dt = float(world.dt)
     pose = np.asarray(info.get("true_pose", obs.pose), dtype=np.float64)
     rows = [(float(info.get("time", obs.time)), *pose)]
-    collisions, touching, reached, success = 0, False, 0, False
-    final = len(plan.goals) - 1
-    time_limit_s = scenario.episode_time_limit(plan.shortest_path_m)
-    for _ in range(int(math.ceil(time_limit_s / dt - 1e-9))):
+    outcome = EpisodeOutcome(plan, scenario)
+    for _ in range(outcome.max_steps(dt)):
         decisions_before = stack.decision_count
         command = stack.act(obs)
         if recorder is not None:
@@ -93,46 +91,16 @@ def run_episode(
         now["info"] = info
         pose = np.asarray(info["true_pose"], dtype=np.float64)
         rows.append((float(info["time"]), *pose))
-        hit = bool(info["collision"])
-        collisions += int(hit and not touching)  # count contacts, not the steps spent touching
-        touching = hit
-        while reached < final and np.linalg.norm(pose[:2] - plan.goals[reached]) <= scenario.waypoint_radius_m:
-            reached += 1
-        if reached == final and np.linalg.norm(pose[:2] - plan.goals[final]) <= scenario.success_radius_m:
-            reached, success = final + 1, collisions == 0
-            break
-        if collisions and scenario.stop_on_collision:
-            break
-        if info.get("tipped") or info.get("stuck"):  # the robot cannot go on: rolled over, or sunk in
+        if outcome.update(pose, info):
             break
     traj = np.asarray(rows, dtype=np.float64)
-    failure = failure_reason(success, collisions, info)
     if recorder is not None:
         recorder.step(obs, pose, stack, False)
         recorder.close()
     timings = stack.timings
-    metrics = episode_metrics(
-        traj[:, 1:3],
-        float(traj[-1, 0] - traj[0, 0]),
-        success,
-        collisions,
-        plan.shortest_path_m,
-        plan.goals[-1],
-        timings.inference_ms,
-        timings.planning_ms,
-        scenario.success_radius_m,
-        getattr(world, "max_speed", None),
-    )
+    metrics = outcome.metrics(traj, getattr(world, "max_speed", None), timings.inference_ms, timings.planning_ms)
     metrics.update(
         {
-            "failure": failure,
-            "time_limit_s": time_limit_s,
-            **plan.difficulty,
-            "goal_distance_m": plan.goal_distance_m,
-            "shortest_path_source": plan.shortest_path_source,
-            "waypoints_reached": int(reached),
-            "waypoints_total": int(final + 1),
-            "canopy_fraction": plan.canopy_fraction,
             "decisions": int(stack.decision_count),
             "replans": int(stack.replans),
             "global_map_ms": timings.global_map_ms,

@@ -309,7 +309,9 @@ def _check_weights(name: str, checkpoint: str | None, random_init: bool, where: 
         )
 
 
-def _scenario(table: Any, where: str, world: ComponentSpec, base: Path) -> ScenarioSpec:
+def parse_scenario(table: Any, where: str, world: ComponentSpec, base: Path) -> ScenarioSpec:
+    """One [[scenarios]] table as a ScenarioSpec: keys checked, a difficulty band filled in, its world overrides
+    resolved like [world]'s (the Gymnasium environment builds its scenario here too)."""
     table = dict(schema_of(ScenarioSpec).check(table, where))
     if table.get("difficulty") in DIFFICULTY_BANDS:
         lo, hi = DIFFICULTY_BANDS[table["difficulty"]]
@@ -354,7 +356,7 @@ def parse_experiment(doc: dict[str, Any], path: Path) -> Experiment:
     ref = head.reference_planner
     reference = parse_component("global_planner", ref, f"{where} reference_planner", base) if ref else None
     agents = tuple(_agent(t, f"{path}: agents[{i}]", base) for i, t in enumerate(doc["agents"]))
-    scenarios = tuple(_scenario(t, f"{path}: scenarios[{i}]", world, base) for i, t in enumerate(doc["scenarios"]))
+    scenarios = tuple(parse_scenario(t, f"{path}: scenarios[{i}]", world, base) for i, t in enumerate(doc["scenarios"]))
     for label, items in (("agents", agents), ("scenarios", scenarios)):
         if not items:
             raise HybridnavError(f"{path}: '{label}' is empty; add at least one [[{label}]] table")
