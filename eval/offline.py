@@ -324,6 +324,34 @@ def _row_labels(models: dict[str, list[Path]], provs: dict[Path, CheckpointProve
     return out
 
 
+def checked_local_models(
+    models: dict[str, list[Path]], use: str
+) -> tuple[dict[str, tuple[str, Path]], dict[str, CheckpointProvenance]]:
+    """Every --models checkpoint read and checked in full before any data is read: each row's (label, checkpoint)
+    and provenance. Only learned local models are taken, and a label that names a registered local model must
+    hold that model."""
+    by_path = {p: checkpoint_provenance(p) for paths in models.values() for p in paths}
+    labels = _row_labels(models, by_path)
+    provs = {row: by_path[path] for row, (_, path) in labels.items()}
+    for label, prov in provs.items():
+        path = labels[label][1]
+        if prov.kind != "local_model":
+            raise HybridnavError(
+                f"{prov.checkpoint_dir}/config.json: kind is '{prov.kind}', {use} "
+                "takes learned local models (lbpm, gnm, viking, vint, nomad, plugins) only"
+            )
+        declared = labels[label][0].lower()  # a label that names a model (GNM, viking) claims to be it
+        if declared in names("local_model"):
+            require_model(
+                prov,
+                ("local_model",),
+                declared,
+                f"--models {labels[label][0]}={path}",
+                f"pass {prov.name}={path}, or a label that names no model (mine={path})",
+            )
+    return labels, provs
+
+
 def run_offline(
     data_dir: str | Path,
     models: dict[str, Path] | dict[str, list[Path]],
@@ -339,25 +367,7 @@ def run_offline(
     (`reproduce --plan pretrained`), which has no train side to split off."""
     dev = resolve_device(device)
     models = {k: [Path(p) for p in v] if isinstance(v, (list, tuple)) else [Path(v)] for k, v in models.items()}
-    by_path = {p: checkpoint_provenance(p) for paths in models.values() for p in paths}  # before reading data
-    labels = _row_labels(models, by_path)
-    provs = {row: by_path[path] for row, (_, path) in labels.items()}
-    for label, prov in provs.items():
-        path = labels[label][1]
-        if prov.kind != "local_model":
-            raise HybridnavError(
-                f"{prov.checkpoint_dir}/config.json: kind is '{prov.kind}', Table I "
-                "scores learned local models (lbpm, gnm, viking, vint, nomad, plugins) only"
-            )
-        declared = labels[label][0].lower()  # a label that names a model (GNM, viking) claims to be it
-        if declared in names("local_model"):
-            require_model(
-                prov,
-                ("local_model",),
-                declared,
-                f"--models {labels[label][0]}={path}",
-                f"pass {prov.name}={path}, or a label that names no model (mine={path})",
-            )
+    labels, provs = checked_local_models(models, "Table I")
     # Each model reads the frames at the size it was trained at; samples and pairs depend only on the
     # trajectories' poses and lengths, so every model is still scored on the same pairs.
     by_size: dict[tuple[int, int], tuple[SampleIndex, FarClosePairs, list[Trajectory]]] = {}

@@ -12,11 +12,11 @@ import os
 import sys
 from typing import NoReturn
 
-from hybridnav.cli import bench, data, eval, gbpm, plugins, pretrained, reproduce, train, world
+from hybridnav.cli import bench, data, eval, gbpm, plugins, pretrained, replay, reproduce, train, world
 from hybridnav.errors import HybridnavError
 from hybridnav.gl import choose_gl_backend
 
-COMMANDS = (plugins, world, data, train, gbpm, bench, eval, reproduce, pretrained)
+COMMANDS = (plugins, world, data, train, gbpm, bench, eval, replay, reproduce, pretrained)
 
 
 class Parser(argparse.ArgumentParser):
