@@ -71,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--every", type=count, default=1, help="replay every N-th frame (default 1)")
     p.add_argument("--max-frames", type=count_or_zero, default=0, help="stop after this many frames (0: all)")
     p.add_argument("--overhead", help="overhead image with its georeferenced MAP.json, for the GBPM view")
-    p.add_argument("--gbpm", help="GBPM checkpoint for the GBPM view: pretrained:gbpm or a `hybridnav train gbpm` folder")
+    p.add_argument("--gbpm", help="GBPM checkpoint for the GBPM view: pretrained:gbpm or a `train gbpm` folder")
     p.add_argument("--device", default="cpu", help="cpu (default), auto or cuda")
     p.add_argument("--seed", type=int, default=0, help="seed of the models' sampled candidates (default 0)")
     p.set_defaults(func=run_replay)
