@@ -6,7 +6,8 @@ and end episodes by the same rules (EpisodeOutcome), starting the next episode w
 is run_episode's per-step work without a navigation stack: world.step, the true trajectory row, the outcome
 update. The environment side is env.step: the same plus building the observation dict, the GNSS goal estimate
 and the reward. Runs alternate (harness, env, harness, env, …) so load on the shared CPU hits both alike, and the
-ratio of their medians is printed.
+ratio of their medians is printed, per wall-clock second and per CPU second of this process (less moved by other
+work on a shared CPU).
 
     OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_gym.py --steps 600 --repeats 3 [--terrain flat]
 """
@@ -37,10 +38,10 @@ def script(steps: int, limits: np.ndarray) -> np.ndarray:
     return np.column_stack([np.full(steps, 0.6 * limits[0]), np.clip(omega, -1, 1) * 0.5 * limits[1]])
 
 
-def harness_loop(env: NavigationEnv, commands: np.ndarray) -> float:
-    """Steps per second of the harness's per-step work over the commands, episodes 0, 1, … in turn."""
+def harness_loop(env: NavigationEnv, commands: np.ndarray) -> tuple[float, float]:
+    """Steps per wall second and per CPU second of the harness's per-step work, episodes 0, 1, … in turn."""
     world, scenario, episode = env.world, env.scenario, 0
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     done = True
     for v, omega in commands:
         if done:
@@ -56,12 +57,12 @@ def harness_loop(env: NavigationEnv, commands: np.ndarray) -> float:
         rows.append((float(info["time"]), *pose))
         steps += 1
         done = outcome.update(pose, info) or steps >= limit
-    return len(commands) / (time.perf_counter() - start)
+    return len(commands) / (time.perf_counter() - start), len(commands) / (time.process_time() - cpu)
 
 
-def env_loop(env: NavigationEnv, commands: np.ndarray) -> float:
+def env_loop(env: NavigationEnv, commands: np.ndarray) -> tuple[float, float]:
     episode = 0
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     done = True
     for action in commands.astype(np.float32):
         if done:
@@ -69,7 +70,7 @@ def env_loop(env: NavigationEnv, commands: np.ndarray) -> float:
             episode += 1
         _, _, terminated, truncated, _ = env.step(action)
         done = terminated or truncated
-    return len(commands) / (time.perf_counter() - start)
+    return len(commands) / (time.perf_counter() - start), len(commands) / (time.process_time() - cpu)
 
 
 def main() -> None:
@@ -87,15 +88,17 @@ def main() -> None:
         harness.append(harness_loop(env, commands))
         gym.append(env_loop(env, commands))
     env.close()
-    h, g = float(np.median(harness)), float(np.median(gym))
     print(
         f"\n{args.steps} steps × {args.repeats} runs each, {args.terrain} world {args.size:g} m, "
         f"{env.world.camera.width}×{env.world.camera.height} camera rendered every step, {os.cpu_count()} CPUs, "
         f"load average {os.getloadavg()[0]:.1f}"
     )
-    print(f"harness loop  {h:7.1f} steps/s  (runs: {', '.join(f'{x:.1f}' for x in harness)})")
-    print(f"gymnasium     {g:7.1f} steps/s  (runs: {', '.join(f'{x:.1f}' for x in gym)})")
-    print(f"gymnasium / harness step rate: {g / h:.3f}")
+    for k, clock in enumerate(("wall", "CPU")):
+        h, g = float(np.median([r[k] for r in harness])), float(np.median([r[k] for r in gym]))
+        runs = {label: ", ".join(f"{r[k]:.1f}" for r in rows) for label, rows in (("h", harness), ("g", gym))}
+        print(f"per {clock} second: harness loop {h:6.1f} steps/s (runs {runs['h']})")
+        print(f"per {clock} second: gymnasium    {g:6.1f} steps/s (runs {runs['g']})")
+        print(f"per {clock} second: gymnasium / harness step rate {g / h:.3f}")
 
 
 if __name__ == "__main__":

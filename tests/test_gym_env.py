@@ -23,6 +23,7 @@ from hybridnav.errors import HybridnavError  # noqa: E402
 from hybridnav.eval.episode import downsample, run_task  # noqa: E402
 from hybridnav.eval.experiment import parse_experiment  # noqa: E402
 from hybridnav.eval.gym_env import NavigationEnv  # noqa: E402
+from hybridnav.eval.metrics import FAILURES  # noqa: E402
 from hybridnav.sim.world import MujocoOutdoorWorld  # noqa: E402
 
 WORLD = {"size_m": 40}
@@ -119,3 +120,22 @@ def test_bad_arguments_are_one_line_errors():
         env.unwrapped.step(np.zeros(2))
     with pytest.raises(HybridnavError, match="options"):
         env.reset(seed=0, options={"start": (0, 0, 0)})
+
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "gymnasium"
+
+
+def test_the_docs_example_runs_through_gymnasium_and_eval_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """docs/gymnasium.md: the scripted policy through the environment, then as a plugin scored by the harness."""
+    from hybridnav.eval.store import ResultStore
+    from hybridnav.eval.sweep import run_sweep
+
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    from run_policy import run
+
+    outcomes = run(episodes=2)
+    assert [o["seed"] for o in outcomes] == [0, 1] and all(o["failure"] in FAILURES for o in outcomes)
+    summary = run_sweep(EXAMPLE / "goal_seeker.toml", tmp_path / "store", workers=0)
+    assert summary["failed"] == 0, summary["failures"]
+    rows = ResultStore(tmp_path / "store").rows()
+    assert len(rows) == 4 and all(r.metrics["failure"] in FAILURES for r in rows)
