@@ -33,7 +33,7 @@ from hybridnav.types import CameraModel, RasterMap
 RECORDED_COLOUR = (255, 255, 255)
 MODEL_COLOURS = ((230, 60, 60), (60, 160, 255), (255, 190, 0), (190, 80, 230), (0, 200, 140), (255, 120, 200))
 MIN_DEPTH_M = 0.2  # points closer to the camera than this are not drawn (behind it, or at its lens)
-TOPDOWN_M = 6.0  # the top-down panel spans ±TOPDOWN_M metres around the robot
+TOPDOWN_M = 4.0  # the top-down panel spans ±TOPDOWN_M metres around the robot
 
 
 def colour(index: int) -> tuple[int, int, int]:
@@ -97,10 +97,13 @@ def draw_frame(view: FrameView, models: list[str]) -> np.ndarray:
 
     cv2.circle(top, (h // 2, h // 2), max(2, h // 60), (200, 200, 200), -1)
     for i, model in enumerate(models):
-        for k, path in enumerate(view.candidates[model]):
-            chosen = k == view.chosen[model]
-            lines(cam, image_strip(view.camera, path), colour(i), 2 if chosen else 1)
-            lines(top, panel(path), colour(i), 2 if chosen else 1)
+        for path in view.candidates[model]:
+            lines(cam, image_strip(view.camera, path), colour(i), 1)
+            lines(top, panel(path), colour(i), 1)
+    for i, model in enumerate(models):  # the chosen ones above every model's candidates
+        path = view.candidates[model][view.chosen[model]]
+        lines(cam, image_strip(view.camera, path), colour(i), 3)
+        lines(top, panel(path), colour(i), 3)
     lines(cam, image_strip(view.camera, view.recorded), RECORDED_COLOUR, 2)
     lines(top, panel(view.recorded), RECORDED_COLOUR, 2)
     tile = np.concatenate([cam, top], axis=1)
