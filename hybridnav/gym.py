@@ -7,7 +7,12 @@ points are strings, so nothing of the harness is imported until an environment i
 
 from __future__ import annotations
 
-import gymnasium
+from hybridnav.errors import HybridnavError
+
+try:
+    import gymnasium
+except ImportError as exc:  # an optional extra: say how to get it
+    raise HybridnavError("hybridnav.gym needs gymnasium; install it with `pip install hybridnav[gym]`") from exc
 
 ENTRY_POINT = "hybridnav.eval.gym_env:NavigationEnv"
 ENVIRONMENTS = {"hybridnav/RoughOutdoor-v0": "rough", "hybridnav/FlatOutdoor-v0": "flat"}

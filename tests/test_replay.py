@@ -97,6 +97,26 @@ def test_two_models_and_a_selector_side_by_side(generated: Path, tmp_path: Path)
     assert summary["models"]["gnm"]["ade_m"] != summary["models"]["lbpm"]["ade_m"]
 
 
+def test_the_gbpm_view_places_the_paths_on_the_probability_map(generated: Path, tmp_path: Path, capsys) -> None:
+    world = tmp_path / "world"
+    assert main(["world", "render", "--seed", "5000", "--size", "30", "--out", str(world)]) == 0
+    manifest = json.loads((generated / "manifest.json").read_text())
+    assert manifest["worlds"][0]["seed"] == 5000  # the recording's own world, so its GNSS fixes lie on the map
+    out = tmp_path / "replay"
+    argv = ["replay", str(generated), "--models", "lbpm=pretrained:lbpm", "--out", str(out), "--max-frames", "4"]
+    assert main([*argv, "--overhead", str(world / "overhead.png"), "--gbpm", "pretrained:gbpm"]) == 0, (
+        capsys.readouterr()
+    )
+    listing = _listing(out / "replay.rrd")
+    for entity in ("gbpm/map", "gbpm/recorded", "gbpm/lbpm/candidates", "gbpm/lbpm/chosen"):
+        assert f"/{entity}" in listing, entity
+    sidecar = json.loads((world / "overhead.json").read_text())
+    (world / "overhead.json").write_text(json.dumps({**sidecar, "georef": None}))
+    start = time.perf_counter()
+    code, text = run_cli([*argv, "--overhead", str(world / "overhead.png"), "--gbpm", "pretrained:gbpm"], capsys)
+    assert_refused(code, text, "no georeference", time.perf_counter() - start)
+
+
 def test_path_errors_against_the_recorded_future() -> None:
     recorded = np.array([[0.25, 0.0], [0.5, 0.0], [0.75, 0.0]])
     candidates = np.stack([recorded + [0.0, 1.0], recorded])[:, :, :2]
