@@ -212,6 +212,10 @@ def replay(
         for r in replays:
             candidates = r.propose(r.decision(traj, t, goal_t))
             chosen = int(selector.select(candidates, context))
+            if not 0 <= chosen < len(candidates):
+                raise HybridnavError(
+                    f"selector {settings.selector} returned index {chosen} for {len(candidates)} candidates"
+                )
             paths_k = np.asarray(candidates.waypoints, dtype=np.float64)[..., :2]
             view.candidates[r.label], view.chosen[r.label] = paths_k, chosen
             figures = path_errors(paths_k, chosen, recorded[spacing - 1 :: spacing])

@@ -18,9 +18,12 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 from test_bad_inputs import assert_refused, run_cli
+from test_data import visualnav_dir
 from test_import_bag import recording, topics_file, write_bag
 
 from hybridnav.cli.main import main
+from hybridnav.data.recon import write_recon
+from hybridnav.data.synthetic import drive, synthetic_record
 from hybridnav.eval.replay import ReplaySettings, path_errors, replay
 from hybridnav.eval.replay_views import image_strip
 from hybridnav.pretrained import pretrained_dir
@@ -62,6 +65,18 @@ def imported(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture
+def visualnav(tmp_path: Path) -> Path:
+    visualnav_dir(tmp_path / "visualnav", "recon_traj_0", n=16)
+    return tmp_path / "visualnav"
+
+
+@pytest.fixture
+def recon(tmp_path: Path) -> Path:
+    write_recon(tmp_path / "recon" / "drive.hdf5", synthetic_record(*drive(16, 1.0, 0.3), width=64, height=48))
+    return tmp_path / "recon" / "drive.hdf5"
+
+
 def _listing(rrd: Path) -> str:
     rerun_cli = Path(sys.executable).with_name("rerun")
     if not rerun_cli.exists():
@@ -71,7 +86,7 @@ def _listing(rrd: Path) -> str:
     return done.stdout
 
 
-@pytest.mark.parametrize("source", ["generated", "imported"])
+@pytest.mark.parametrize("source", ["generated", "imported", "visualnav", "recon"])
 def test_replay_writes_the_documented_entities(source: str, request, tmp_path: Path, capsys) -> None:
     data = request.getfixturevalue(source)
     out = tmp_path / "replay"
