@@ -2,7 +2,7 @@
 
 Every frame of a recording (generated, RECON, visualnav, or an imported bag: the dataset readers of
 hybridnav.data, the format detected) becomes one decision, built as the navigation stack builds it in closed loop
-(hybridnav.nav.stack): the current frame and the model's context frames at its input size, spaced
+(hybridnav.nav.stack): the current frame and the model's context frames decoded at its input size, spaced
 `context_spacing_s` apart, and a LocalScene with the recording's camera, depth when recorded, the odometry pose,
 the velocity from it, and the goal in the robot frame. The goal is where the recording went: the recorded
 position `goal_steps` frames ahead, and, with `goal_image`, that frame as the goal image (image-goal
@@ -183,7 +183,17 @@ def replay(
         replays.append(ModelReplay(row, planner, settings))
     names = [r.label for r in replays]
     prob = gbpm.predict(overhead) if gbpm is not None and overhead is not None else None
-    trajectories = [t for p in paths for t in read_trajectories(p, None, *DISPLAY_SIZE)]
+
+    def read(size: tuple[int, int]) -> list[Trajectory]:
+        return [t for p in paths for t in read_trajectories(p, None, *size)]
+
+    trajectories = read(DISPLAY_SIZE)
+    # Each model reads the frames decoded at its own input size, as `eval offline` does, not the views' frames
+    # resized again; a planner without images plans from the views' depth and camera.
+    by_size = {DISPLAY_SIZE: trajectories}
+    for r in replays:
+        if r.size is not None and r.size not in by_size:
+            by_size[r.size] = read(r.size)
     frames = _frames(trajectories, settings)
     if not frames:
         raise HybridnavError("replay: the recordings hold no trajectory of two frames or more; record longer ones")
@@ -210,7 +220,7 @@ def replay(
         scalars = {"goal_steps": float(goal_t - t)}
         spacing = max(1, round(RECORD_DT / traj.dt))  # waypoints are RECORD_DT apart, as the models learnt them
         for r in replays:
-            candidates = r.propose(r.decision(traj, t, goal_t))
+            candidates = r.propose(r.decision(by_size[r.size or DISPLAY_SIZE][j], t, goal_t))
             chosen = int(selector.select(candidates, context))
             if not 0 <= chosen < len(candidates):
                 raise HybridnavError(
