@@ -107,9 +107,15 @@ def _forbidden(found: set[str], prefixes: tuple[str, ...]) -> list[str]:
     return sorted(m for m in found if any(m == p or m.startswith(p + ".") for p in prefixes))
 
 
+# Entry points at the top, like the CLI: `hybridnav.gym` registers the Gymnasium environments by the name of
+# their class in eval/, so that `import hybridnav.gym` is all a Gymnasium user writes. Nothing may import them.
+ENTRY_MODULES = ("hybridnav.gym",)
+
+
 def _core_modules() -> list[str]:
     """The core: hybridnav's own top-level modules (types, interfaces, registry, cost map, …) and bev/."""
-    return sorted(_module(p) for p in (ROOT / "hybridnav").glob("*.py")) + _modules("hybridnav/bev")
+    top = sorted(_module(p) for p in (ROOT / "hybridnav").glob("*.py"))
+    return [m for m in top if m not in ENTRY_MODULES] + _modules("hybridnav/bev")
 
 
 ABOVE_COMPONENTS = ("hybridnav.cli", "hybridnav.eval", "hybridnav.nav", "hybridnav.train", "hybridnav.sim")
@@ -278,3 +284,8 @@ def test_one_place_sets_the_gl_backend():
         if sets.search(p.read_text(encoding="utf-8"))
     ]
     assert setters == ["hybridnav/gl.py"]
+
+
+def test_no_library_module_imports_an_entry_point() -> None:
+    users = [m for m in _library_modules() if any(e in direct_imports(m) for e in ENTRY_MODULES)]
+    assert users == []
