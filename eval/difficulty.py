@@ -20,6 +20,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from hybridnav.distance import exact_distance
 from hybridnav.errors import HybridnavError
 from hybridnav.types import RasterMap
 
@@ -129,7 +130,7 @@ class DifficultyField:
         free = (~self.lethal).astype(np.uint8)
         if self.has_lethal:
             # Exact centre-to-centre distance (cells): a safe lower bound for the ray steps.
-            self.edt = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64)
+            self.edt = exact_distance(free)
             # Which lethal cell is nearest to each cell centre; clearance is measured to that cell's square.
             _, labels = cv2.distanceTransformWithLabels(
                 free, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL

@@ -19,10 +19,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from hybridnav.costmap import CostTransform, inflate
+from hybridnav.distance import exact_distance
 from hybridnav.eval.truth_classes import CLASS_NAMES, TRAVERSABLE_CLASSES, TerrainClass
 from hybridnav.models.gbpm import coverage_auroc
 from hybridnav.nav.config import StackConfig
@@ -91,7 +91,7 @@ def route_pairs(
     """`n` start/goal pairs ROUTE_MIN_M–ROUTE_MAX_M apart, on cells farther than the robot's radius from any
     truly untraversable cell (where the robot's centre can be)."""
     untraversable = (~np.isin(classes.data, TRAVERSABLE_CLASSES)).astype(np.uint8)
-    clearance = cv2.distanceTransform(1 - untraversable, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * classes.resolution
+    clearance = exact_distance(1 - untraversable) * classes.resolution
     free = np.argwhere(clearance > robot_radius + classes.resolution)
     pairs: list[tuple[np.ndarray, np.ndarray]] = []
     for _ in range(200 * n):

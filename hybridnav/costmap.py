@@ -29,6 +29,7 @@ import cv2
 import numba
 import numpy as np
 
+from hybridnav.distance import exact_distance
 from hybridnav.errors import HybridnavError
 from hybridnav.types import GeoReference, RasterMap
 
@@ -101,10 +102,7 @@ def cost_from_true_cost(cost_grid: RasterMap, transform: CostTransform | None = 
 
 def lethal_distance(cost: RasterMap) -> np.ndarray:
     """Metres from each cell centre to the nearest lethal cell centre (inf when the map has none)."""
-    free = np.isfinite(cost.data).astype(np.uint8)
-    if free.all():
-        return np.full(cost.shape, np.inf)
-    return cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64) * cost.resolution
+    return exact_distance(np.isfinite(cost.data)) * cost.resolution
 
 
 def inflate(

@@ -59,6 +59,36 @@ def test_resume_regenerates_only_missing_and_identically(generated, tmp_path):
     assert not list(generated.glob("*.partial"))
 
 
+def test_the_same_command_writes_the_same_files_in_a_fresh_process(generated, tmp_path):
+    """Byte for byte, in another process: the relief was once carved from OpenCV's exact distance transform,
+    whose float32 results moved by an ulp from call to call, so worlds, and every recording in them, differed."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    argv = [sys.executable, "-m", "hybridnav.cli.main", "data", "generate", "--out", str(tmp_path / "again"), *ARGS]
+    subprocess.run(argv, check=True, capture_output=True, timeout=120, env=env)
+    files = sorted(p.name for p in generated.glob("*.hdf5"))
+    assert files == sorted(p.name for p in (tmp_path / "again").glob("*.hdf5"))
+    for name in files:
+        assert (generated / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+
+
+def test_the_exact_distance_transform_is_exact_and_repeats():
+    from hybridnav.distance import exact_distance
+
+    rng = np.random.default_rng(5)
+    image = (rng.random((41, 57)) > 0.03).astype(np.uint8)
+    rows, cols = np.nonzero(image == 0)
+    rr, cc = np.mgrid[0:41, 0:57]
+    brute = np.sqrt(((rr[..., None] - rows) ** 2 + (cc[..., None] - cols) ** 2).min(axis=-1))
+    first = exact_distance(image)
+    np.testing.assert_array_equal(first, brute)
+    assert all(exact_distance(image.copy()).tobytes() == first.tobytes() for _ in range(20))
+    assert np.isinf(exact_distance(np.ones((4, 5), np.uint8))).all()  # nothing to measure to
+
+
 def test_resume_with_other_arguments_refused(generated, capsys):
     assert main(["data", "generate", "--out", str(generated), *ARGS[:2], "--steps", "31", *ARGS[4:]]) == 2
     err = capsys.readouterr().err.strip()

@@ -129,7 +129,12 @@ def write_recon(path: str | Path, rec: ReconRecord) -> None:
                     "depth",
                     data=np.asarray(rec.depth, dtype=np.float16),
                     chunks=(1, *rec.depth.shape[1:]),
-                    compression="lzf",
+                    # Not lzf: liblzf leaves its hash table uninitialised, so the same frames compressed to other
+                    # bytes in another run. zlib's output is a function of its input; with the byte shuffle it is
+                    # also 40% smaller, and a frame reads in 0.13 ms instead of 0.10.
+                    compression="gzip",
+                    compression_opts=1,
+                    shuffle=True,
                 )
             if rec.true_pose is not None:
                 g["true_pose"] = np.asarray(rec.true_pose, dtype=np.float64)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from hybridnav.distance import exact_distance
 from hybridnav.sim.scene import ROBOT_HALF
 from hybridnav.sim.terrain import Ground, Layout, _chaikin, box_sdf
 from hybridnav.types import RasterMap
@@ -191,7 +192,7 @@ def _line_distance(grid: RasterMap, poly: np.ndarray) -> np.ndarray:
     rc = grid.world_to_pixel(poly) - 0.5
     pts = np.round(rc[:, ::-1] * (1 << shift)).astype(np.int32)
     cv2.polylines(canvas, [pts], False, 0, 1, cv2.LINE_8, shift)
-    return cv2.distanceTransform(canvas, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * grid.resolution
+    return (exact_distance(canvas) * grid.resolution).astype(np.float32)
 
 
 def _trail_distance(layout: Layout, grid: RasterMap) -> np.ndarray:
