@@ -11,6 +11,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -185,9 +186,23 @@ class RayExecutor:
                 ray.shutdown()
 
 
+def local_workers(workers: int) -> int:
+    """`workers`, capped at this machine's CPU cores with a note: more processes only queue for a core, each
+    holding its own world and models (--workers 1000 on 2 cores started 21 and ran 5x slower than 1)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    if workers <= cores:
+        return workers
+    print(
+        f"note: --workers {workers}: this machine has {cores} CPU core(s), so {cores} worker(s) run; "
+        "more would only wait for a core",
+        file=sys.stderr,
+    )
+    return cores
+
+
 def make_executor(name: str, workers: int, ray_address: str | None = None) -> Any:
     if name == "local":
-        return InlineExecutor() if workers == 0 else LocalExecutor(workers)
+        return InlineExecutor() if workers == 0 else LocalExecutor(local_workers(workers))
     if name == "ray":
         return RayExecutor(workers, ray_address)
     raise HybridnavError(f"unknown executor '{name}'; choose one of: {', '.join(EXECUTORS)}")

@@ -191,6 +191,11 @@ class ExperimentSettings:
                     f"key 'seeds': a list needs at most 100000 seeds, each ≥ 0 ({SEEDS_LIMIT}), got "
                     f"{len(self.seeds)} seeds from {min(self.seeds)}"
                 )
+        if 0 < self.episode_timeout_s < 1:  # even an empty world takes longer to build: every episode would fail
+            raise HybridnavError(
+                f"key 'episode_timeout_s' is {self.episode_timeout_s:g} s, too short for any episode to finish; "
+                "use 0 (no limit) or at least 1 s"
+            )
 
 
 @dataclass(frozen=True)
@@ -223,6 +228,7 @@ def import_plugins(plugins: tuple[str, ...] | list[str]) -> None:
     Paths are resolved at load time, so workers started elsewhere (Ray) find the same files.
     """
     for ref in plugins:
+        name = None
         try:
             if ref.endswith(".py"):
                 path = Path(ref).resolve()
@@ -237,8 +243,11 @@ def import_plugins(plugins: tuple[str, ...] | list[str]) -> None:
                 spec.loader.exec_module(module)
             else:
                 importlib.import_module(ref)
-        except (ImportError, FileNotFoundError) as exc:
-            raise HybridnavError(f"plugin '{ref}' could not be imported ({exc}); fix [experiment] plugins") from exc
+        except (Exception, SystemExit) as exc:  # a plugin's own SyntaxError or sys.exit() must not end the run quietly
+            if name is not None:
+                sys.modules.pop(name, None)  # half executed: the next import must run it again, not skip it
+            cause = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            raise HybridnavError(f"plugin '{ref}' could not be imported ({cause}); fix [experiment] plugins") from exc
 
 
 def _agent(table: Any, where: str, base: Path) -> AgentSpec:

@@ -13,8 +13,8 @@ Metrics, on the test split of the data dir (the split the models were trained ag
   out because their label (20) is a convention, not a temporal distance. These are the samples of
   the trainer's test split (hybridnav.train.local_data).
 - 95% intervals: percentile bootstrap over test RECORDINGS (clusters), not samples, because
-  samples along one trajectory are strongly correlated; with one test recording the interval
-  collapses to the estimate.
+  samples along one trajectory are strongly correlated; with one test recording no interval can be
+  drawn, and the table says so instead of printing a zero-width one.
 
 Output: table1.md and table1.csv in the paper's layout (rows ViKiNG, GNM, LBPM, then ViNT, NoMaD and
 any other model; columns far/close, ≤3, ≤2, ≤1), each figure with its interval and the paper's own figure
@@ -60,6 +60,7 @@ from hybridnav.eval.seeds import group_summary, seed_label, seed_table
 from hybridnav.eval.stats import bootstrap_ci
 from hybridnav.eval.table import fmt_interval, markdown_table
 from hybridnav.interfaces import require_learned
+from hybridnav.pretrained import seen_worlds, world_of
 from hybridnav.progress import progress
 from hybridnav.registry import names
 from hybridnav.train.local_data import (
@@ -241,11 +242,32 @@ def _order(rows: dict[str, dict[str, Any]]) -> list[str]:
     return sorted(rows, key=lambda label: (rank.get(rows[label]["registry_name"], len(rank)), list(rows).index(label)))
 
 
+def _refuse_seen_worlds(models: dict[str, list[Path]], test: list[Trajectory], every_recording: bool) -> None:
+    """Refuse to score a shipped checkpoint on recordings from worlds it was trained or chosen on (its manifest's
+    world seeds): `data generate`'s default seed 0 gives exactly the shipped models' training worlds."""
+    for label, paths in models.items():
+        for path in paths:
+            seen = seen_worlds(str(path))
+            overlap = sorted({t.name for t in test if world_of(t.name) in seen})
+            if overlap:
+                side = "every recording" if every_recording else "the test side of the split"
+                raise HybridnavError(
+                    f"--models {label}={path}: {len(overlap)} recording(s) of {side} come from worlds it was trained "
+                    f"or chosen on (first: {overlap[0]}; its worlds: docs/pretrained.md, hybridnav pretrained list); "
+                    "generate data with another --seed, e.g. `hybridnav data generate --seed 7`"
+                )
+
+
 def write_tables(
-    rows: dict[str, dict[str, Any]], out: Path, notes: list[str], references: dict[str, dict[str, float]] | None = None
+    rows: dict[str, dict[str, Any]],
+    out: Path,
+    notes: list[str],
+    references: dict[str, dict[str, float]] | None = None,
+    recordings: int = 2,
 ) -> None:
     """table1.md (paper layout with a side column of the paper's figures, then the actions table), table1.csv,
-    actions.csv and table1.json."""
+    actions.csv and table1.json. With fewer than two test `recordings` no interval is printed: the bootstrap
+    resamples recordings, and one recording resampled is itself, an interval of zero width that means nothing."""
     out.mkdir(parents=True, exist_ok=True)
     order = _order(rows)
     lines = [
@@ -257,9 +279,16 @@ def write_tables(
         row = rows[label]
         paper = PAPER.get(row["registry_name"])
         side = " / ".join(f"{paper[c]:.2f}" for c in COLUMNS) if paper else "—"
-        cells.append([label, *(fmt_interval(row[c]) for c in COLUMNS), side])
+        figures = (fmt_interval(row[c]) if recordings > 1 else f"{row[c][0]:.2f}" for c in COLUMNS)
+        cells.append([label, *figures, side])
     lines += markdown_table(["model", *(HEADERS[c] for c in COLUMNS), "paper (far/close, ≤3, ≤2, ≤1)"], cells)
-    lines += ["", "Figures are percent with 95% bootstrap intervals over test recordings.", ""]
+    legend = (
+        "Figures are percent with 95% bootstrap intervals over test recordings."
+        if recordings > 1
+        else f"Figures are percent, with no interval: the test side holds {recordings} recording, and the 95% "
+        "bootstrap resamples recordings (samples along one are strongly correlated), so it needs two or more."
+    )
+    lines += ["", legend, ""]
     lines += [f"- {note}" for note in notes]
     seeds = group_summary(rows, COLUMNS)
     lines += seed_table(seeds, COLUMNS, HEADERS)
@@ -376,6 +405,7 @@ def run_offline(
             test_index = SampleIndex(
                 test, context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=HORIZON, seed=seed + 1
             )
+            _refuse_seen_worlds(models, test, every_recording)
             by_size[size] = (test_index, FarClosePairs.build(test, seed=seed + 7), test)
             actions[size] = action_samples(test, CONTEXT_SIZE, seed + 11)
         test_index, pairs, test = by_size[size]
@@ -394,5 +424,5 @@ def run_offline(
     ]
     # The references read only poses, which every image size shares.
     references = reference_figures(*next(iter(actions.values()))) if actions else {}
-    write_tables(rows, Path(out_dir), notes, references)
+    write_tables(rows, Path(out_dir), notes, references, len({recording(t.name) for t in test}))
     return rows

@@ -101,8 +101,11 @@ def key_table(schema: Schema, docs: dict[str, str] | None = None) -> list[str]:
 
 
 def _summary(factory: Any) -> str:
-    doc = inspect.getdoc(factory) or inspect.getdoc(inspect.getmodule(factory)) or ""
-    return " ".join(doc.split("\n\n")[0].split())
+    """The first paragraph of the factory's own docstring, else its module's: inspect.getdoc inherits a class's
+    from its bases, so a plugin without one was described as "Base class for all neural network modules"."""
+    own = vars(factory).get("__doc__") if isinstance(factory, type) else getattr(factory, "__doc__", None)
+    doc = inspect.cleandoc(own) if own else inspect.getdoc(inspect.getmodule(factory)) or ""
+    return " ".join(doc.split("\n\n")[0].split()) or "(no docstring)"
 
 
 def components(kind: str) -> list[tuple[str, Any]]:

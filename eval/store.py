@@ -67,6 +67,17 @@ def _json(value: Any) -> str:
     return json.dumps(clean(value), sort_keys=True, default=str)
 
 
+def _refuse_emptied(path: Path) -> None:
+    """A store cut to 0 bytes (a failed copy, a full disk) would open as a new, empty one and every episode would
+    quietly run again. A live store can be 0 bytes only while its rows are still in the write-ahead log."""
+    wal = path.with_name(path.name + "-wal")
+    if path.is_file() and path.stat().st_size == 0 and not (wal.is_file() and wal.stat().st_size > 0):
+        raise HybridnavError(
+            f"{path}: the result store is empty (0 bytes), so the episodes it held are lost; restore it from a "
+            "copy, or delete it to run every episode again"
+        )
+
+
 class ResultStore:
     def __init__(self, path: str | Path, create: bool = True) -> None:
         path = Path(path)
@@ -74,6 +85,7 @@ class ResultStore:
             path = path / STORE_NAME
         if not create and not path.is_file():
             raise HybridnavError(f"{path}: no result store here; pass the --out directory of `hybridnav eval run`")
+        _refuse_emptied(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         try:

@@ -95,6 +95,15 @@ def _read_json(path: Path, fix: str) -> dict[str, Any]:
     return data
 
 
+def write_weights(state: dict[str, torch.Tensor], path: Path) -> None:
+    """A safetensors file with the mode the umask gives any new file: safetensors writes 0600 (through a private
+    temporary), so a checkpoint shared by copying had weights no one else could read beside a readable config."""
+    save_file(state, str(path))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 def _state_dict(model: nn.Module) -> dict[str, torch.Tensor]:
     # safetensors refuses shared or non-contiguous storage; clone keeps each tensor standalone.
     return {k: v.detach().to("cpu").contiguous().clone() for k, v in model.state_dict().items()}
@@ -140,7 +149,7 @@ def save_checkpoint(
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir()
-    save_file(_state_dict(model), str(tmp / WEIGHTS))
+    write_weights(_state_dict(model), tmp / WEIGHTS)
     meta = {
         "format": FORMAT,
         "kind": kind,
@@ -265,15 +274,60 @@ def _fill(model: nn.Module, weights: Path, meta: dict[str, Any]) -> None:
             f"{weights}: {len(bad)} tensor(s) hold NaN or infinite values (first: '{bad[0]}'); the run that wrote "
             "them diverged or the file was damaged; retrain into a fresh --out directory"
         )
-    try:
-        model.load_state_dict(state, strict=True)
-    except RuntimeError as exc:
-        first = str(exc).strip().splitlines()
-        detail = " ".join(line.strip() for line in first[:3])
+    check_dtypes(weights, state, model, meta)
+    mismatch = _mismatch(state, model.state_dict())
+    if mismatch:  # named here, briefly: torch's own message lists every key and shape, a kilobyte on one line
         raise HybridnavError(
-            f"{weights}: weights do not fit {type(model).__name__}({meta['config']}): {detail}; "
-            f"the checkpoint belongs to another model version or its config.json was edited, retrain it"
-        ) from exc
+            f"{weights}: weights do not fit {type(model).__name__} as the {CONFIG} beside them describes it "
+            f"({mismatch}); the checkpoint belongs to another model version or its config.json was edited, retrain it"
+        )
+    model.load_state_dict(state, strict=True)
+
+
+def _mismatch(state: dict[str, torch.Tensor], expected: dict[str, torch.Tensor]) -> str:
+    """How a file's tensors differ from the model's, in a few words ("" when they fit): counts and the first of each."""
+    missing = sorted(set(expected) - set(state))
+    extra = sorted(set(state) - set(expected))
+    shaped = sorted(k for k in set(state) & set(expected) if state[k].shape != expected[k].shape)
+    parts = [f"{len(missing)} tensor(s) missing, first '{missing[0]}'"] if missing else []
+    parts += [f"{len(extra)} unexpected, first '{extra[0]}'"] if extra else []
+    if shaped:
+        k = shaped[0]
+        parts.append(
+            f"{len(shaped)} of another shape, first '{k}': {list(state[k].shape)} in the file, "
+            f"{list(expected[k].shape)} in the model"
+        )
+    return "; ".join(parts)
+
+
+STORED_DTYPES = ("float32", "float16")  # what save_checkpoint and `pretrained export` (fp16) write
+
+
+def check_dtypes(weights: Path, state: dict[str, torch.Tensor], model: nn.Module, meta: dict[str, Any]) -> None:
+    """Refuse tensors whose dtype is not what config.json says was stored (key 'weights_dtype', float32 when
+    absent), or not the kind of number the model holds.
+
+    load_state_dict casts whatever it is given: float tensors cast to int8 load as near-zero weights and a
+    float64 file under a config that says float16 loads too, so an edited file would run and score nothing."""
+    config = weights.with_name(CONFIG)
+    stored = meta.get("weights_dtype", "float32")
+    if stored not in STORED_DTYPES:
+        raise HybridnavError(
+            f"{config}: key 'weights_dtype' is {stored!r}, not one of {', '.join(STORED_DTYPES)}; "
+            "restore config.json or retrain into a fresh --out directory"
+        )
+    expected = model.state_dict()
+    for name, tensor in state.items():
+        own = expected.get(name)
+        if own is None:
+            continue  # a name the model lacks: load_state_dict names it
+        want = getattr(torch, stored) if own.is_floating_point() else own.dtype
+        if tensor.dtype != want:
+            raise HybridnavError(
+                f"{weights}: tensor '{name}' is {str(tensor.dtype).removeprefix('torch.')}, but {config} "
+                f"[weights_dtype] says {stored} and the model holds {str(own.dtype).removeprefix('torch.')}; "
+                "the file was converted or config.json edited, restore both or retrain into a fresh --out directory"
+            )
 
 
 def _rebuild(ckpt: Path, meta: dict[str, Any]) -> nn.Module:
@@ -315,6 +369,10 @@ def _warn_if_stale(ckpt: Path, meta: dict[str, Any], model: nn.Module) -> None:
     Weights that no longer fit are an error (_fill); weights that fit but were trained on another model
     or world still run, and their recorded figures may no longer describe what runs now."""
     changes = staleness(meta.get("trained_with"), model)
+    if "trained_with" not in meta and "weights_dtype" in meta:  # `pretrained export` always records both
+        changes = [
+            f"{CONFIG} has no key 'trained_with' (removed?), so the model code or world generator may have changed"
+        ]
     if not changes or ckpt in _WARNED:
         return
     _WARNED.add(ckpt)

@@ -42,12 +42,13 @@ class ComponentSpec:
         return {"name": self.name, **self.params}
 
 
-def load_toml(path: str | Path) -> dict[str, Any]:
+def load_toml(path: str | Path, what: str = "experiment") -> dict[str, Any]:
+    """A TOML file as a dict; `what` names the kind of file in the refusals (an experiment, a topics file)."""
     path = Path(path)
     if path.is_dir():
-        raise HybridnavError(f"{path}: is a directory, not a config file; pass the .toml experiment file in it")
+        raise HybridnavError(f"{path}: is a directory, not a config file; pass the .toml {what} file in it")
     if not path.is_file():
-        raise HybridnavError(f"{path}: config file not found; pass the path of a .toml experiment file")
+        raise HybridnavError(f"{path}: config file not found; pass the path of a .toml {what} file")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -111,7 +112,10 @@ def resolve_path(value: str, base: Path | None) -> str:
     if is_pretrained(value):
         return value
     path = Path(value).expanduser()
-    return str(path if path.is_absolute() or base is None else (base / path).resolve())
+    try:
+        return str(path if path.is_absolute() or base is None else (base / path).resolve())
+    except (RuntimeError, OSError) as exc:  # Python 3.11 raises RuntimeError for a symlink loop
+        raise HybridnavError(f"{value}: cannot resolve the path ({exc}); point it at a real file or folder") from exc
 
 
 def parse_component(kind: str, table: Any, where: str, base: Path | None = None) -> ComponentSpec:

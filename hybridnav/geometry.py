@@ -38,3 +38,25 @@ def point_to_polyline(p: np.ndarray, line: np.ndarray) -> float:
     ab = b - a
     t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
     return float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
+
+
+def rigid_transform_problem(matrix: np.ndarray, tolerance: float = 1e-3) -> str | None:
+    """Why a 4x4 matrix is not a rigid transform (rotation plus translation), or None when it is.
+
+    A camera pose that scales or shears (×2, all zeros, a typo in one entry) still multiplies through the BEV
+    lift without complaint and puts every pixel somewhere wrong; `tolerance` allows the few printed decimals
+    of a hand-written or exported pose."""
+    m = np.asarray(matrix, dtype=np.float64)
+    if m.shape != (4, 4):
+        return f"shape {m.shape}, not 4x4"
+    if not np.isfinite(m).all():
+        return "it holds a non-finite number"
+    if np.abs(m[3] - (0.0, 0.0, 0.0, 1.0)).max() > tolerance:
+        return f"its last row is {m[3].tolist()}, not [0, 0, 0, 1]"
+    r = m[:3, :3]
+    off = float(np.abs(r.T @ r - np.eye(3)).max())
+    if off > tolerance:
+        return f"its 3x3 rotation part is not orthonormal (RᵀR is off the identity by {off:.3g}: scaled or sheared)"
+    if np.linalg.det(r) < 0:
+        return "its 3x3 rotation part is a reflection (determinant -1)"
+    return None

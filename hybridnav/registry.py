@@ -38,6 +38,15 @@ def register(kind: str, name: str) -> Callable[[F], F]:
     _check_kind(kind)
 
     def deco(factory: F) -> F:
+        ep = _entry_points(kind).get(name)
+        target = f"{getattr(factory, '__module__', '')}:{getattr(factory, '__qualname__', '')}"
+        if ep is not None and ep.value.replace(" ", "") != target:
+            # Replaced in place, `mpc` would quietly mean the plugin's tracker in every experiment file.
+            source = f"package {ep.dist.name}" if getattr(ep, "dist", None) else "an installed package"
+            raise HybridnavError(
+                f"register({kind!r}, {name!r}) for {target}: '{name}' is already the {kind} {ep.value} from "
+                f"{source}; register it under another name"
+            )
         _registered[kind][name] = factory
         return factory
 

@@ -201,7 +201,7 @@ def cli_cases(tmp: Path, blocker: Path) -> list[tuple[list[str], str]]:
         (["world", "render", "--out", str(blocker)], in_way),
         (["bench", "planners", "--out", str(tmp / "b"), "--time-budgets", "1,,2"], "'1,,2': an entry is empty"),
         (
-            ["eval", "offline", "--data", str(tmp), "--models", "lbpm", "--out", str(tmp / "t1")],
+            ["eval", "offline", "--data", str(tmp / "recordings"), "--models", "lbpm", "--out", str(tmp / "t1")],
             "--models 'lbpm': no such checkpoint folder; write NAME=CHECKPOINT_DIR",
         ),
         (

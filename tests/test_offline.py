@@ -351,3 +351,18 @@ def test_action_figures_on_hand_made_paths():
     figures = action_figures(paths, label)
     assert figures["candidates"] == 2 and figures["single"]["ade"] == pytest.approx(0.5)
     assert figures["best_of_k"]["ade"] == 0.0
+
+
+def test_one_test_recording_gives_no_interval_and_one_warning(data_dir, tmp_path, caplog, monkeypatch):
+    """The bootstrap resamples recordings: with one, a "95% interval" of zero width would mean nothing."""
+    from hybridnav.data import samples
+
+    monkeypatch.setattr(samples, "_WARNED_ALONE", set())
+    test = split_trajectories(data_dir, read_trajectories(data_dir)).test
+    assert len({t.name for t in test}) == 1  # the fixture's four recordings leave one for the test side
+    with caplog.at_level("WARNING", logger="hybridnav.data"):
+        run_offline(data_dir, {"perfect": _oracle_checkpoint(tmp_path / "p", 1.0)}, tmp_path / "t", device="cpu")
+    md = (tmp_path / "t" / "table1.md").read_text()
+    assert "[100.00–100.00]" not in md and "with no interval: the test side holds 1 recording" in md
+    alone = [r for r in caplog.records if "one trajectory only" in r.getMessage()]
+    assert len(alone) == 1 and test[0].name in alone[0].getMessage()

@@ -76,6 +76,8 @@ def test_export_writes_each_checkpoint_with_where_it_came_from(fake_run: Path, s
     assert lbpm["reference"] == "pretrained:lbpm" and lbpm["sha256"] == file_sha256(shipped / "lbpm" / WEIGHTS)
     assert lbpm["source"]["epoch"] == 2 and lbpm["source"]["epochs"] == 3 and lbpm["source"]["commit"] == "abc123"
     assert lbpm["source"]["selection"]["metric"] == "val_far_close"
+    assert lbpm["source"]["run"] == fake_run.name and lbpm["source"]["checkpoint"] == "lbpm/final"  # no machine's path
+    assert (shipped / "lbpm" / WEIGHTS).stat().st_mode == (shipped / "lbpm" / "config.json").stat().st_mode
     assert lbpm["figures"]["validation"]["val_far_close"] == pytest.approx(0.8)
     assert lbpm["figures"]["table1"]["far_close"] == [80.0, 78.0, 82.0]
     assert lbpm["data"]["world_seeds"] == {"train": [0], "val": [1], "test": [2]}
@@ -271,6 +273,7 @@ def test_every_shipped_checkpoint_matches_the_manifest_and_loads():
         assert config["weights_sha256"] == entry["sha256"] == file_sha256(pretrained.ROOT / name / WEIGHTS)
         assert entry["source"]["plan"] == "cpu" and entry["source"]["epoch"] and entry["source"]["commit"]
         assert entry["trained_with"]["model_code"] and entry["data"]["recipe"]["world_generator"]
+        assert not any(Path(entry["source"][k]).is_absolute() for k in ("run", "checkpoint")), entry["source"]
     assert len(verify_shipped()) == len(doc["checkpoints"])
 
 

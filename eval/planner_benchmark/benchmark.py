@@ -134,12 +134,17 @@ def run_benchmark(cfg: BenchmarkConfig) -> Path:
         raise HybridnavError(f"--time-budgets must be seconds > 0, got {cfg.time_budgets}")
     if cfg.source not in ("world", "synthetic"):
         raise HybridnavError(f"--source must be 'world' or 'synthetic', got {cfg.source!r}")
-    cfg.out.mkdir(parents=True, exist_ok=True)
+    diagonal = cfg.world_size_m * math.sqrt(2.0)
+    if cfg.min_distance_m >= diagonal:
+        raise HybridnavError(
+            f"--min-distance {cfg.min_distance_m:g}: no two points of a {cfg.world_size_m:g} m world are that far "
+            f"apart (its diagonal is {diagonal:.0f} m); lower --min-distance or raise --world-size"
+        )
     gbpm = _load_gbpm(cfg.gbpm) if cfg.gbpm else None
     sources = ["ground-truth"] + (["gbpm"] if gbpm else [])
     planners = {name: create("global_planner", name) for name in cfg.planners}
     _warm_up(planners)
-    db = BenchmarkDB(cfg.out / "results.db")
+    db: BenchmarkDB | None = None  # opened once the first world has its pairs: a refusal leaves no results.db
     grid = GridAStarPlanner()
     total = cfg.worlds * len(sources) * len(cfg.time_budgets) * len(planners) * cfg.pairs
     progress = bar("planner benchmark", total=total, unit="plan", initial=0)
@@ -151,6 +156,9 @@ def run_benchmark(cfg: BenchmarkConfig) -> Path:
             truth_cost = cost_from_true_cost(maps.truth, cfg.transform)
             evaluator = RouteEvaluator(truth_cost)
             pairs = sample_pairs(truth_cost, cfg.pairs, cfg.min_distance_m, np.random.default_rng(world_seed), grid)
+            if db is None:
+                cfg.out.mkdir(parents=True, exist_ok=True)
+                db = BenchmarkDB(cfg.out / "results.db")
             for source in sources:
                 plan_map = (
                     truth_cost if source == "ground-truth" else cfg.transform(gbpm.predict(maps.overhead), "GBPM map")
@@ -186,10 +194,11 @@ def run_benchmark(cfg: BenchmarkConfig) -> Path:
                     db.routes(f"{maps.name}-{source}-{max(cfg.time_budgets):g}s"),
                     pairs,
                 )
-        rows = db.rows()
+        rows = db.rows() if db is not None else []
     finally:
         progress.close()
-        db.close()
+        if db is not None:
+            db.close()
     return write_tables(cfg.out, rows, sources)
 
 

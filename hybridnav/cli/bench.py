@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hybridnav.cli.params import count, positive
+from hybridnav.cli.params import count, finite, positive
 from hybridnav.costmap import CostTransform
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.planner_benchmark.benchmark import DEFAULT_PLANNERS, BenchmarkConfig, run_benchmark
@@ -73,6 +73,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--seed", type=int, default=0, help="first world seed")
     b.add_argument("--world-size", type=positive, default=200.0, help="world side length in metres")
     b.add_argument("--min-distance", type=positive, default=40.0, help="minimum start-goal distance (m)")
-    b.add_argument("--cost-weight", type=float, default=1.0, help="w in cost = 1 + w*(-log p)")
-    b.add_argument("--p-lethal", type=float, default=0.05, help="probabilities below this are lethal")
+    b.add_argument("--cost-weight", type=finite, default=1.0, help="w in cost = 1 + w*(-log p)")
+    b.add_argument("--p-lethal", type=finite, default=0.05, help="probabilities below this are lethal")
     b.set_defaults(func=run_planners)

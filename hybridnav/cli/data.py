@@ -9,7 +9,8 @@ from pathlib import Path
 from hybridnav.cli.params import count, count_or_zero, key_value, positive
 from hybridnav.data.bags.topics import topic_keys
 from hybridnav.errors import HybridnavError
-from hybridnav.outputs import check_output_dir
+from hybridnav.outputs import check_not_an_input, check_output_dir
+from hybridnav.schema import check_params
 
 
 def run_generate(args: argparse.Namespace) -> int:
@@ -19,6 +20,9 @@ def run_generate(args: argparse.Namespace) -> int:
 
     check_output_dir(args.out)
     params = dict(args.world_param or [])
+    # Names, types and ranges of the world's parameters, before --out is created: `size_m=abc` or `sizem=30`
+    # failed only once the first world was built, and left an empty folder behind.
+    check_params(get("world", args.world), params, where=f"--world-param (world '{args.world}')")
     if "dt" in inspect.signature(get("world", args.world)).parameters:
         # Two world steps per 4 Hz record: the worlds' usual 0.1 s does not divide 0.25 s.
         params.setdefault("dt", ExploreConfig().record_dt / 2)
@@ -86,6 +90,7 @@ def run_import_bag(args: argparse.Namespace) -> int:
 
     topics = load_topics(args.topics)
     out = check_output_dir(args.out)
+    check_not_an_input(out, {f"bag {b}": b for b in args.bags})
     for summary in import_bags([Path(b) for b in args.bags], topics, out):
         print("\n".join(summary.lines()))
     print(f"check with `hybridnav data inspect {out}`")
@@ -99,7 +104,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--out", required=True, help="output directory (rerun the same command to resume)")
     g.add_argument("--worlds", type=count, required=True, help="number of worlds (world seeds seed*1000 + i)")
     g.add_argument("--steps", type=count, required=True, help="frames per trajectory, recorded at 4 Hz")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--seed", type=count_or_zero, default=0, help="≥ 0; world seeds are seed*1000 + i")
     g.add_argument("--trajectories-per-world", type=count, default=1)
     g.add_argument("--world", default="mujoco-outdoor", help="world registry name")
     g.add_argument(

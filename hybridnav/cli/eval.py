@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hybridnav.cli.params import count_or_zero, key_value
+from hybridnav.cli.params import count_or_zero, finite, key_value
 from hybridnav.eval.executors import EXECUTORS
-from hybridnav.outputs import check_output_dir
+from hybridnav.outputs import check_not_an_input, check_output_dir
 
 
 def run_offline(args: argparse.Namespace) -> int:
@@ -21,6 +21,7 @@ def run_offline(args: argparse.Namespace) -> int:
     from hybridnav.eval.offline import run_offline as score
 
     check_output_dir(args.out)
+    check_not_an_input(args.out, {"--data": args.data})
     score(args.data, parse_models(args.models), args.out, args.dataset, args.device, args.seed, args.every_recording)
     out = Path(args.out)
     print((out / "table1.md").read_text(encoding="utf-8"))
@@ -207,12 +208,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--world-seed", type=int, default=970000, help="first world seed (default 970000)")
     m.add_argument("--worlds", type=count_or_zero, default=5, help="worlds, seeds from --world-seed on (default 5)")
     m.add_argument("--world", default="mujoco-outdoor", help="world registry name")
-    m.add_argument("--size-m", type=float, default=120.0, help="world side in metres (default 120, the plans')")
+    m.add_argument("--size-m", type=finite, default=120.0, help="world side in metres (default 120, the plans')")
     m.add_argument("--terrain", choices=["rough", "flat"], default="rough")
     m.add_argument("--world-param", type=key_value, action="append", metavar="KEY=VALUE", help="more world settings")
     m.add_argument("--pairs", type=count_or_zero, default=50, help="route start/goal pairs per world (default 50)")
-    m.add_argument("--cost-weight", type=float, default=1.0, help="cost transform weight w (default 1)")
-    m.add_argument("--p-lethal", type=float, default=0.05, help="lethal below this probability (default 0.05)")
+    m.add_argument("--cost-weight", type=finite, default=1.0, help="cost transform weight w (default 1)")
+    m.add_argument("--p-lethal", type=finite, default=0.05, help="lethal below this probability (default 0.05)")
     m.add_argument("--seed", type=int, default=0, help="seed of the route pairs")
     m.set_defaults(func=run_map)
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridnav.cli.params import count, count_or_zero, positive
+from hybridnav.cli.params import count, count_or_zero, finite, positive
 from hybridnav.errors import HybridnavError
 from hybridnav.outputs import check_output_dir
 from hybridnav.types import RasterMap
@@ -101,8 +101,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"`hybridnav train gbpm` output directory (default {DEFAULT_CHECKPOINT})",
     )
     pr.add_argument("--resolution", type=positive, help="metres per pixel")
-    pr.add_argument("--x-min", type=float, help="world x (east, m) of the western edge")
-    pr.add_argument("--y-max", type=float, help="world y (north, m) of the northern edge")
+    pr.add_argument("--x-min", type=finite, help="world x (east, m) of the western edge")
+    pr.add_argument("--y-max", type=finite, help="world y (north, m) of the northern edge")
     pr.add_argument("--tile", type=count, default=256, help="tile side in pixels (multiple of 2^depth)")
     pr.add_argument("--overlap", type=count_or_zero, default=64, help="overlap between tiles in pixels, blended")
     pr.add_argument("--batch-size", type=count, default=4, help="tiles per forward pass")

@@ -49,3 +49,9 @@ def count_or_zero(text: str) -> int:
 def positive(text: str) -> float:
     """A finite number > 0 (a learning rate, a size in metres)."""
     return _number(text, float, 0.0, strict=True)
+
+
+def finite(text: str) -> float:
+    """Any finite number (a coordinate, a weight): `float` alone reads inf and nan, which then reach a JSON
+    sidecar as the invalid `Infinity` or fail deep in a run."""
+    return _number(text, float, -math.inf, strict=False)

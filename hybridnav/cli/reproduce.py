@@ -298,6 +298,7 @@ def _train_all(args: argparse.Namespace, plan: Plan, out: Path, log: StageLog, m
 
 def run(args: argparse.Namespace) -> int:
     from hybridnav.cli.eval import failed_line, sweep_line
+    from hybridnav.device import resolve_device
     from hybridnav.eval.experiment import parse_experiment
     from hybridnav.eval.report import write_report
     from hybridnav.eval.sweep import run_sweep
@@ -316,9 +317,12 @@ def run(args: argparse.Namespace) -> int:
         )
     if shipped:  # the newer baselines whenever they are shipped; their rows need no training here
         args.extended = all(m in manifest()["checkpoints"] for m in EXTENDED_MODELS)
+    if args.seed < 0:
+        raise HybridnavError(f"--seed {args.seed}: must be ≥ 0 (world seeds are seed*1000 + i); pick another --seed")
+    data_seed = held_out_seed(args.seed, plan.worlds) if shipped else args.seed
+    resolve_device(args.device)  # refused here, not after the data are generated
     out = check_output_dir(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    data_seed = held_out_seed(args.seed, plan.worlds) if shipped else args.seed
     log = StageLog(out, plan_name, plan, args.seed, args.terrain)
     label = out / (plan.experiment.replace(".toml", "-extended.toml") if args.extended else plan.experiment)
     if shipped:

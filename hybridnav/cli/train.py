@@ -29,8 +29,23 @@ def trainable() -> list[str]:
     return [*names("local_model"), *GLOBAL_NETWORKS]
 
 
+def _listed() -> list[str]:
+    """The paper's models, then every installed plugin's local model (entry points of other packages, read
+    without importing them, so `hybridnav --help` stays quick)."""
+    from importlib.metadata import entry_points
+
+    from hybridnav.registry import KINDS
+
+    plugins = sorted(
+        ep.name
+        for ep in entry_points(group=KINDS["local_model"])
+        if getattr(ep, "dist", None) is not None and ep.dist.name != "hybridnav"
+    )
+    return ["lbpm", "gnm", "viking", "vint", "nomad", "gbpm", *plugins]
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="train a model (lbpm, gnm, viking, gbpm); rerun to resume")
+    p = sub.add_parser("train", help=f"train a model ({', '.join(_listed())}); rerun to resume")
     p.add_argument("model", help="lbpm, gnm, viking (or any registered local model), gbpm")
     p.add_argument("--data", required=True, help="dataset directory (generated, RECON .hdf5 or visualnav)")
     p.add_argument("--out", required=True, help="checkpoint directory (resumed if it holds a checkpoint)")
@@ -146,12 +161,7 @@ def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
         int(given.get("image_height", profile.image_size[1])),
     )
     trajectories = read_trajectories(args.data, args.dataset, image_width=width, image_height=height)
-    split = split_trajectories(args.data, trajectories)
-    if not split.val:
-        raise HybridnavError(
-            f"{args.data}/split.json: no validation recordings, so no epoch can be chosen; a dataset needs at "
-            f"least three recordings (train, validation, test); add data or delete split.json to re-split"
-        )
+    split = split_trajectories(args.data, trajectories, need_val=True)
     parameters = inspect.signature(factory).parameters
     if "image_width" in parameters and "image_height" in parameters:  # the frames as read, for any model
         kwargs.update(image_width=width, image_height=height)
@@ -171,6 +181,16 @@ def _local(args: argparse.Namespace, profile: Profile) -> tuple[Any, Any]:
     return model, data
 
 
+def _refuse_a_planner(name: str) -> None:
+    """A local model class without weights (dwa, arc-fan) is refused before anything is read or printed."""
+    from hybridnav.interfaces import LearnedLocalModel, require_learned
+    from hybridnav.registry import get
+
+    factory = get("local_model", name)
+    if isinstance(factory, type) and not issubclass(factory, LearnedLocalModel):
+        require_learned(factory, name, "`hybridnav train`")  # type: ignore[arg-type]  # raises: not learned
+
+
 def _main(args: argparse.Namespace) -> int:
     if args.model not in trainable():
         raise HybridnavError(f"unknown model '{args.model}' for `hybridnav train`; models: {', '.join(trainable())}")
@@ -178,6 +198,11 @@ def _main(args: argparse.Namespace) -> int:
         raise HybridnavError(f"--quick and --profile {args.profile} disagree; give one of them")
     if args.overhead and args.model != "gbpm":
         raise HybridnavError(f"--overhead applies to gbpm (its map's image); {args.model} reads only --data")
+    if args.model not in GLOBAL_NETWORKS:
+        _refuse_a_planner(args.model)
+    from hybridnav.device import resolve_device
+
+    resolve_device(args.device)  # a missing GPU is refused before split.json or a checkpoint is written
     check_output_dir(args.out)
     with writer_lock(args.out, "training folder"):  # before any data is read
         return _train(args)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -61,9 +62,36 @@ MIN_IMAGE_PX = 16  # a side below this holds no terrain a map could learn or sho
 MAX_IMAGE_PIXELS = 64_000_000  # 8000 × 8000: about 0.8 GB as float RGB, before any tile is run
 
 
+def _size_line(path: Path, size: str) -> str:
+    return (
+        f"{path}: {size}; an overhead map needs sides of at least {MIN_IMAGE_PX} px and at most "
+        f"{MAX_IMAGE_PIXELS:,} pixels: crop or downsample it"
+    )
+
+
+def _refuse_by_header(path: Path) -> None:
+    """Refuse an image too large from its header alone: decoding a 20000 × 20000 PNG first took gigabytes and
+    minutes inside OpenCV, where Ctrl-C is not seen. Pillow reads the size without decoding; what it cannot
+    read is left to OpenCV, whose refusal names it."""
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as image:
+                w, h = image.size
+    except Image.DecompressionBombError:  # Pillow's own limit, far above ours: certainly too large
+        raise HybridnavError(_size_line(path, f"over {Image.MAX_IMAGE_PIXELS * 2:,} px by its header")) from None
+    except (OSError, ValueError):
+        return
+    if w * h > MAX_IMAGE_PIXELS:
+        raise HybridnavError(_size_line(path, f"{w}×{h} px"))
+
+
 def read_rgb(path: Path) -> np.ndarray:
     """An overhead image as (H, W, 3) uint8 RGB, refused in one line when it is not 8-bit colour or is too small
     or too large to be a map: a grey or 16-bit image converted silently would be a different input."""
+    _refuse_by_header(path)
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise HybridnavError(f"{path}: not a readable image (truncated or not PNG/JPEG); pass an RGB overhead image")
@@ -73,10 +101,7 @@ def read_rgb(path: Path) -> np.ndarray:
         raise HybridnavError(f"{path}: a greyscale image; overhead maps are RGB, GBPM reads colour")
     h, w = image.shape[:2]
     if min(h, w) < MIN_IMAGE_PX or h * w > MAX_IMAGE_PIXELS:
-        raise HybridnavError(
-            f"{path}: {w}×{h} px; an overhead map needs sides of at least {MIN_IMAGE_PX} px and at most "
-            f"{MAX_IMAGE_PIXELS:,} pixels: crop or downsample it"
-        )
+        raise HybridnavError(_size_line(path, f"{w}×{h} px"))
     return np.ascontiguousarray(image[:, :, 2::-1])
 
 

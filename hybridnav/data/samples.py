@@ -33,6 +33,7 @@ from hybridnav.geometry import world_to_robot, wrap_angle
 from hybridnav.types import GeoReference, Trajectory
 
 log = logging.getLogger(__name__)
+_WARNED_ALONE: set[str] = set()  # trajectories warned about as the only one of an index, in this process
 
 
 def frames_needed(context_size: int, horizon: int) -> int:
@@ -133,8 +134,12 @@ class SampleIndex:
     def _draw(self, rng: np.random.Generator) -> None:
         """Draw every sample's goal once; the order is trajectories, then time."""
         p, h = self.context_size, self.horizon
-        if self.negative_prob > 0 and len(self.trajectories) < 2:
-            log.warning("SampleIndex: one trajectory only, so no negatives can be drawn from another one")
+        if self.negative_prob > 0 and len(self.trajectories) == 1 and self.trajectories[0].name not in _WARNED_ALONE:
+            _WARNED_ALONE.add(self.trajectories[0].name)  # once: Table I alone builds four indexes over it
+            log.warning(
+                "SampleIndex: one trajectory only (%s), so no negatives can be drawn from another one",
+                self.trajectories[0].name,
+            )
         traj_i, time, goal_traj, goal_time, negative = [], [], [], [], []
         for i, traj in enumerate(self.trajectories):
             n = len(traj)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import logging
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,6 +115,12 @@ def _read(path: Path) -> tuple[Split, bool]:
     return (split, False) if "val" in raw else (_carve_validation(path, split), True)
 
 
+def read_split(data_dir: str | Path) -> Split | None:
+    """The split saved in data_dir/split.json, read without writing anything; None when there is none yet."""
+    path = Path(data_dir) / SPLIT_FILE
+    return _read(path)[0] if path.is_file() else None
+
+
 def _write(path: Path, split: Split) -> None:
     doc = {
         "seed": split.seed,
@@ -134,8 +140,12 @@ def load_or_create_split(
     test_fraction: float = TEST_FRACTION,
     val_fraction: float = VAL_FRACTION,
     seed: int = 0,
+    check: Callable[[Split], None] | None = None,
 ) -> Split:
     """The saved split in data_dir/split.json if there is one, else a new one written there.
+
+    `check` may refuse a split (raise); a new one is checked before it is written, so a refusal leaves no
+    split.json behind to be reused by the next run.
 
     A saved split is reused as is (seed and fractions included, even if the arguments differ), so
     results stay comparable and every training seed sees the same split; one that names trajectories
@@ -154,9 +164,13 @@ def load_or_create_split(
                 f"{path}: names {len(missing)} trajectories not in the data (e.g. '{missing[0]}'); "
                 "restore them or delete split.json to re-split"
             )
+        if check is not None:
+            check(split)
         if carved:
             _write(path, split)
         return split
     split = make_split(names, test_fraction, val_fraction, seed)
+    if check is not None:
+        check(split)
     _write(path, split)
     return split

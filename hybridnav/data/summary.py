@@ -12,7 +12,9 @@ from hybridnav.data.formats import detect_format, open_dataset
 from hybridnav.data.recon import ReconDataset, read_recon
 from hybridnav.data.samples import SampleIndex, frames_needed
 from hybridnav.data.segments import valid_latlon
+from hybridnav.data.split import SPLIT_FILE, read_split, split_group
 from hybridnav.errors import HybridnavError
+from hybridnav.geometry import rigid_transform_problem
 
 
 @dataclass
@@ -28,6 +30,7 @@ class Summary:
     collisions: int | None = None
     with_depth: int = 0
     samples: int = 0
+    split: str = ""
     problems: list[str] = field(default_factory=list)
 
     def lines(self) -> list[str]:
@@ -46,6 +49,7 @@ class Summary:
             f"gnss         {gnss}",
             f"collisions   {'n/a' if self.collisions is None else self.collisions} frames",
             f"samples      {self.samples} (context 5, distance 0..20, horizon 5)",
+            f"split        {self.split}",
             f"problems     {len(self.problems)}",
         ]
         return out + [f"  - {p}" for p in self.problems]
@@ -58,6 +62,22 @@ class _Collect(logging.Handler):
 
     def emit(self, record: logging.LogRecord) -> None:
         self.messages.append(record.getMessage())
+
+
+def _split_line(path: str | Path) -> str:
+    """What split.json says, by side (recordings, and generated worlds where the names carry them)."""
+    folder = Path(path) if Path(path).is_dir() else Path(path).parent
+    split = read_split(folder)
+    if split is None:
+        return (
+            "none yet: `hybridnav train` writes split.json; it needs recordings from three worlds or more "
+            "(train, validation, test)"
+        )
+    sides = []
+    for name, members in (("train", split.train), ("val", split.val), ("test", split.test)):
+        worlds = {split_group(m) for m in members}
+        sides.append(f"{len(members)} {name}" + (f" ({len(worlds)} worlds)" if len(worlds) != len(members) else ""))
+    return f"{' / '.join(sides)} recordings ({folder / SPLIT_FILE})"
 
 
 def summarize(path: str | Path, image_width: int = 128, image_height: int = 96) -> Summary:
@@ -85,6 +105,12 @@ def summarize(path: str | Path, image_width: int = 128, image_height: int = 96) 
                 s.source_frames += len(rec)
                 s.gnss_valid += int(valid_latlon(rec.latlong).sum())
                 s.collisions += 0 if rec.collision is None else int(np.sum(rec.collision))
+                pose = None if rec.camera is None else rigid_transform_problem(rec.camera.cam_to_robot)
+                if pose:
+                    s.problems.append(
+                        f"{file}: its camera's cam_to_robot is not a rigid transform ({pose}); the BEV lift would put "
+                        "every pixel in the wrong place: import it again with the camera's true pose"
+                    )
         else:
             s.source_frames = sum(len(t) for t in trajs)
         s.trajectories = len(trajs)
@@ -104,6 +130,7 @@ def summarize(path: str | Path, image_width: int = 128, image_height: int = 96) 
             ]
         if s.samples == 0:
             s.problems.append("no training samples: record longer trajectories")
+        s.split = _split_line(path)
     finally:
         logger.removeHandler(collect)
         logger.propagate = propagate

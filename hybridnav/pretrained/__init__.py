@@ -11,6 +11,7 @@ plan, epoch, data recipe and commit, and its validation and Table I figures (doc
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,24 @@ PREFIX = "pretrained:"
 ROOT = Path(__file__).resolve().parent
 MANIFEST = "manifest.json"
 FORMAT = "hybridnav-pretrained/1"
+
+
+_WORLD = re.compile(r"world(\d+)_traj")
+
+
+def world_of(recording_name: str) -> int | None:
+    """The world seed in a generated recording's name (world000012_traj003 → 12); None for other data."""
+    m = _WORLD.search(recording_name)
+    return int(m.group(1)) if m else None
+
+
+def seen_worlds(reference: str | Path) -> set[int]:
+    """World seeds a shipped checkpoint was trained or had its epoch chosen on (manifest.json); {} for a folder."""
+    if not is_pretrained(reference):
+        return set()
+    entry = manifest()["checkpoints"].get(str(reference)[len(PREFIX) :], {})
+    sides = entry.get("data", {}).get("world_seeds", {})
+    return {int(w) for side in ("train", "val") for w in sides.get(side, [])}
 
 
 def is_pretrained(reference: str | Path) -> bool:

@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
 from hybridnav.checkpoint import (
     CONFIG,
@@ -30,16 +29,16 @@ from hybridnav.checkpoint import (
     read_config,
     resolve,
     trainer_info,
+    write_weights,
 )
 from hybridnav.errors import HybridnavError
 from hybridnav.map_checks import constant_map_problem
-from hybridnav.pretrained import FORMAT, MANIFEST, PREFIX
+from hybridnav.pretrained import FORMAT, MANIFEST, PREFIX, world_of
 from hybridnav.source_identity import checkout_commit
 
 SHIPPED = ("lbpm", "gnm", "viking", "vint", "nomad", "gbpm")  # what a cpu plan (--extended) trains
 RETRAIN = "hybridnav reproduce --plan cpu --extended --out runs/cpu && hybridnav pretrained export --run runs/cpu"
 _TRAINER_KEYS = ("epoch", "epochs", "seed", "selection", "settings")  # what provenance reads; not the optimiser
-_WORLD = re.compile(r"world(\d+)_traj")
 
 
 def _json(path: Path, what: str) -> dict[str, Any]:
@@ -77,7 +76,7 @@ def _figures(row: dict[str, Any] | None) -> dict[str, Any] | None:
 
 
 def _world_seeds(names: list[str]) -> list[int]:
-    return sorted({int(m.group(1)) for n in names if (m := _WORLD.search(n))})
+    return sorted({w for n in names if (w := world_of(n)) is not None})
 
 
 def _gbpm_data(run: Path, recipe: dict[str, Any]) -> dict[str, Any]:
@@ -99,7 +98,7 @@ def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     tmp = dest.with_name(f".{dest.name}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    save_file(state, str(tmp / WEIGHTS))
+    write_weights(state, tmp / WEIGHTS)
     meta = {**meta, "weights_sha256": file_sha256(tmp / WEIGHTS), "retrain": RETRAIN}
     meta["weights_dtype"] = "float16" if fp16 else "float32"
     (tmp / CONFIG).write_text(json.dumps(meta, indent=2, sort_keys=True), encoding="utf-8")
@@ -146,7 +145,8 @@ def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dic
     recipe = {k: data[k] for k in ("seed", "steps", "world", "world_params", "trajectories_per_world") if k in data}
     recipe.update({k: data[k] for k in ("explore_params", "world_generator") if k in data})
     gbpm_data = _gbpm_data(run, recipe) if "gbpm" in found else {}  # read before anything is written
-    source = {"plan": "cpu", "run": str(run), "terrain": log.get("terrain")}
+    # The run by its name, and each checkpoint within it: an absolute path says only where one machine kept it.
+    source = {"plan": "cpu", "run": run.resolve().name, "terrain": log.get("terrain")}
     worlds = {side: _world_seeds(split.get(side, [])) for side in ("train", "val", "test")}
     entries = {}
     dest.mkdir(parents=True, exist_ok=True)
@@ -166,7 +166,7 @@ def export(run: Path, dest: Path, fp16: bool, only: tuple[str, ...] = ()) -> dic
             "source": {
                 **source,
                 "commit": _commit(run, log, f"train {model}"),
-                "checkpoint": str(ckpt),
+                "checkpoint": ckpt.relative_to(run).as_posix(),
                 "source_sha256": read_config(ckpt)["weights_sha256"],
                 "epoch": trainer.get("epoch"),
                 "epochs": trainer.get("epochs"),

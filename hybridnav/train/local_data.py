@@ -24,7 +24,7 @@ import torch
 
 from hybridnav.data.formats import open_dataset
 from hybridnav.data.samples import SampleIndex, frames_needed
-from hybridnav.data.split import load_or_create_split
+from hybridnav.data.split import Split, load_or_create_split
 from hybridnav.errors import HybridnavError
 from hybridnav.registry import create
 from hybridnav.train.trainer import batches_of
@@ -77,7 +77,9 @@ class SplitTrajectories:
     test: list[Trajectory]
 
 
-def split_trajectories(data_dir: str | Path, trajectories: list[Trajectory]) -> SplitTrajectories:
+def split_trajectories(
+    data_dir: str | Path, trajectories: list[Trajectory], need_val: bool = False
+) -> SplitTrajectories:
     """Train, validation and test trajectories by recording, using (or creating) data_dir/split.json.
 
     Trajectories too short for any sample are left out with a warning: they would count as a recording in
@@ -94,16 +96,26 @@ def split_trajectories(data_dir: str | Path, trajectories: list[Trajectory]) -> 
         )
         trajectories = [t for t in trajectories if len(t) >= need]
     names = sorted({recording(t.name) for t in trajectories})
-    split = load_or_create_split(data_dir, names)
-    side = {name: which for which in ("train", "val", "test") for name in getattr(split, which)}
-    pick = lambda which: [t for t in trajectories if side.get(recording(t.name)) == which]  # noqa: E731
-    out = SplitTrajectories(pick("train"), pick("val"), pick("test"))
-    if not out.train or not out.test:
-        raise HybridnavError(
-            f"{Path(data_dir) / 'split.json'}: the split leaves {len(out.train)} train and {len(out.test)} "
-            f"test trajectories; a dataset needs at least two recordings"
-        )
-    return out
+
+    def sides(split: Split) -> SplitTrajectories:
+        side = {name: which for which in ("train", "val", "test") for name in getattr(split, which)}
+        pick = lambda which: [t for t in trajectories if side.get(recording(t.name)) == which]  # noqa: E731
+        return SplitTrajectories(pick("train"), pick("val"), pick("test"))
+
+    def check(split: Split) -> None:  # before a new split.json is written
+        out = sides(split)
+        if not out.train or not out.test:
+            raise HybridnavError(
+                f"{Path(data_dir) / 'split.json'}: the split leaves {len(out.train)} train and {len(out.test)} "
+                f"test trajectories; a dataset needs at least two recordings"
+            )
+        if need_val and not out.val:
+            raise HybridnavError(
+                f"{Path(data_dir) / 'split.json'}: no validation recordings, so no epoch can be chosen; a dataset "
+                "needs at least three recordings (train, validation, test); add data or delete split.json to re-split"
+            )
+
+    return sides(load_or_create_split(data_dir, names, check=check))
 
 
 def subsample(n: int, limit: int | None) -> np.ndarray:

@@ -24,6 +24,7 @@ from hybridnav.data.bags.topics import TopicsFile
 from hybridnav.data.bags.write import piece_record, write_pieces
 from hybridnav.data.images import encode_jpeg
 from hybridnav.errors import HybridnavError, where
+from hybridnav.geometry import rigid_transform_problem
 
 
 def recording_name(bag: Path) -> str:
@@ -47,6 +48,12 @@ def import_bags(bags: Sequence[Path], topics: TopicsFile, out: Path) -> list[Bag
 def _camera_pose(bag: Path, transforms: list, topics: TopicsFile, camera_frame: str) -> tuple[np.ndarray, str]:
     """cam_to_robot and where it came from: /tf_static first, the topics file's transform when that lacks it."""
     found = camera_to_robot(transforms, topics.robot_frame, camera_frame)
+    problem = None if found is None else rigid_transform_problem(found)
+    if problem:
+        raise HybridnavError(
+            f"{bag}: /tf_static's transform from '{topics.robot_frame}' to '{camera_frame}' is not a rigid "
+            f"transform ({problem}); fix the bag's /tf_static or name another robot_frame"
+        )
     if found is not None:
         return found, f"/tf_static ({topics.robot_frame} → {camera_frame})"
     if topics.transform() is not None:

@@ -63,8 +63,13 @@ def open_bag(path: Path) -> Iterator[Any]:
         raise HybridnavError(f"reading bags needs rosbags ({exc}); reinstall with `pip install -e .`") from exc
     if not path.exists():
         raise HybridnavError(f"{path}: no such bag; pass a ROS 1 .bag file or a ROS 2 bag folder")
-    reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise HybridnavError(
+            f"{path}: a folder without metadata.yaml, so no ROS 2 bag; pass a ROS 1 .bag file or the ROS 2 bag's "
+            "own folder (the one with metadata.yaml)"
+        )
     try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     except Exception as exc:  # rosbags raises several types for a damaged file; all mean the same here
         raise HybridnavError(

@@ -15,6 +15,7 @@ import numpy as np
 
 from hybridnav.config import check_finite, load_toml
 from hybridnav.errors import HybridnavError
+from hybridnav.geometry import rigid_transform_problem
 from hybridnav.schema import Count, Positive, Range, checked, schema_of
 
 
@@ -66,6 +67,12 @@ class TopicsFile:
                 f"camera_to_robot has {len(self.camera_to_robot)} numbers, expected 16 (a 4x4 transform row by "
                 "row), e.g. [0, 0, 1, 0.45, -1, 0, 0, 0, 0, -1, 0, 0.95, 0, 0, 0, 1] for RECON's camera"
             )
+        problem = None if self.camera_to_robot is None else rigid_transform_problem(self.transform())
+        if problem:
+            raise HybridnavError(
+                f"camera_to_robot is not a rigid transform: {problem}; give the camera's rotation and position, "
+                "e.g. [0, 0, 1, 0.45, -1, 0, 0, 0, 0, -1, 0, 0.95, 0, 0, 0, 1] for RECON's camera"
+            )
 
     def streams(self) -> dict[str, str]:
         """The topic keys that are set, key → topic name."""
@@ -86,7 +93,7 @@ def topic_keys() -> list[str]:
 
 def load_topics(path: str | Path) -> TopicsFile:
     """Parse and check a topics file; every problem is one HybridnavError naming the file and key."""
-    doc: dict[str, Any] = load_toml(path)
+    doc: dict[str, Any] = load_toml(path, "topics")
     check_finite(doc, str(path))
     schema_of(TopicsFile).check(doc, str(path))
     try:
