@@ -180,7 +180,7 @@ class ExperimentSettings:
     """Exact global planner that checks goals are reachable and gives SPL's shortest path; an empty string
     checks straight lines only."""
     episode_timeout_s: Annotated[float, Range(ge=0.0, why="0: never")] = 1800.0
-    """Wall-clock seconds before a hung episode is stored as failed (0: never)."""
+    """Wall-clock seconds before a hung episode is stored as failed (0: never; otherwise at least 1)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.seeds, list):

@@ -304,8 +304,8 @@ STORED_DTYPES = ("float32", "float16")  # what save_checkpoint and `pretrained e
 
 
 def check_dtypes(weights: Path, state: dict[str, torch.Tensor], model: nn.Module, meta: dict[str, Any]) -> None:
-    """Refuse tensors whose dtype is not what config.json says was stored (key 'weights_dtype', float32 when
-    absent), or not the kind of number the model holds.
+    """Refuse tensors whose dtype is neither what config.json says was stored (key 'weights_dtype', float32 when
+    absent) nor what the model holds.
 
     load_state_dict casts whatever it is given: float tensors cast to int8 load as near-zero weights and a
     float64 file under a config that says float16 loads too, so an edited file would run and score nothing."""
@@ -321,7 +321,8 @@ def check_dtypes(weights: Path, state: dict[str, torch.Tensor], model: nn.Module
         own = expected.get(name)
         if own is None:
             continue  # a name the model lacks: load_state_dict names it
-        want = getattr(torch, stored) if own.is_floating_point() else own.dtype
+        # float16 storage is the export's cast of every float tensor; otherwise a tensor is stored as the model holds it
+        want = torch.float16 if stored == "float16" and own.is_floating_point() else own.dtype
         if tensor.dtype != want:
             raise HybridnavError(
                 f"{weights}: tensor '{name}' is {str(tensor.dtype).removeprefix('torch.')}, but {config} "
