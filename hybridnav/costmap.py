@@ -30,6 +30,7 @@ import cv2
 import numba
 import numpy as np
 
+from hybridnav.distance import exact_distance
 from hybridnav.errors import HybridnavError
 from hybridnav.types import GeoReference, RasterMap
 
@@ -106,10 +107,7 @@ def cells_to_lethal(lethal: np.ndarray) -> np.ndarray:
     The one distance transform of planning and of the episodes' difficulty, so both measure clearance alike.
     (The rough world's own free-space test, hybridnav.sim.rough.lethal_distance, keeps its 5×5-mask transform:
     it decides where generated episodes start, and changing it would move every generated world's starts.)"""
-    if not lethal.any():
-        return np.full(lethal.shape, np.inf)
-    free = (~lethal).astype(np.uint8)
-    return cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64)
+    return exact_distance((~lethal).astype(np.uint8))  # bit-repeatable, unlike OpenCV's exact mode
 
 
 def lethal_distance(cost: RasterMap) -> np.ndarray:
