@@ -132,7 +132,7 @@ def write_recon(path: str | Path, rec: ReconRecord) -> None:
                     chunks=(1, *rec.depth.shape[1:]),
                     # Not lzf: liblzf leaves its hash table uninitialised, so the same frames compressed to other
                     # bytes in another run. zlib's output is a function of its input; with the byte shuffle it is
-                    # also 40% smaller, and a frame reads in 0.13 ms instead of 0.10.
+                    # also smaller, at a slightly slower read (docs/reproducing.md, "Runs that repeat").
                     compression="gzip",
                     compression_opts=1,
                     shuffle=True,
