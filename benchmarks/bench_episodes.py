@@ -29,8 +29,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from hybridnav.checkpoint import save_checkpoint  # noqa: E402
-from hybridnav.eval.store import ResultStore  # noqa: E402
-from hybridnav.eval.sweep import run_sweep  # noqa: E402
+from hybridnav.eval.closed_loop.store import ResultStore  # noqa: E402
+from hybridnav.eval.closed_loop.sweep import run_sweep  # noqa: E402
 from hybridnav.models.gbpm import GBPM  # noqa: E402
 from hybridnav.nav.config import LOCAL_RUNTIMES  # noqa: E402
 from hybridnav.registry import create  # noqa: E402

@@ -25,9 +25,9 @@ choose_gl_backend()
 import numpy as np  # noqa: E402
 
 import hybridnav.gym  # noqa: E402, F401
-from hybridnav.eval.gym_env import NavigationEnv  # noqa: E402
-from hybridnav.eval.outcome import EpisodeOutcome  # noqa: E402
-from hybridnav.eval.scenarios import derive_seed, sample_episode  # noqa: E402
+from hybridnav.eval.closed_loop.gym_env import NavigationEnv  # noqa: E402
+from hybridnav.eval.closed_loop.outcome import EpisodeOutcome  # noqa: E402
+from hybridnav.eval.closed_loop.scenarios import derive_seed, sample_episode  # noqa: E402
 from hybridnav.types import Command  # noqa: E402
 
 

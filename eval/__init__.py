@@ -1,1 +1,2 @@
-"""Offline metrics, closed-loop scenarios, sweeps, result store, reports and recordings."""
+"""Evaluation by job: closed_loop/ (sweeps), offline/ (Table I, maps, replay), report/ (tables and plots from a
+sweep), planner_benchmark/; the statistics, table formats and checkpoint provenance they share sit here."""

@@ -14,7 +14,7 @@ try:
 except ImportError as exc:  # an optional extra: say how to get it
     raise HybridnavError("hybridnav.gym needs gymnasium; install it with `pip install hybridnav[gym]`") from exc
 
-ENTRY_POINT = "hybridnav.eval.gym_env:NavigationEnv"
+ENTRY_POINT = "hybridnav.eval.closed_loop.gym_env:NavigationEnv"
 ENVIRONMENTS = {"hybridnav/RoughOutdoor-v0": "rough", "hybridnav/FlatOutdoor-v0": "flat"}
 
 for env_id, terrain in ENVIRONMENTS.items():

@@ -3,7 +3,7 @@
 A checkpoint outlives the code it was trained with. Weights that still load after the model's code or the
 simulator changed give figures that no longer describe the code that runs them, so a checkpoint records
 both identities when it is written and loading compares them (hybridnav.checkpoint). The same module hashes
-tell a resumed sweep that a component's code changed (hybridnav.eval.code_identity).
+tell a resumed sweep that a component's code changed (hybridnav.eval.closed_loop.code_identity).
 
 The world generator is hashed by file, not by import, so the core can name it without importing the
 simulator: every module of hybridnav/sim and the exploration driver that turns a world into recordings.

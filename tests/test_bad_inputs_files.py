@@ -201,7 +201,7 @@ def test_files_and_folders_of_the_wrong_kind_are_one_line(tmp_path: Path, capsys
 def test_more_workers_than_cores_run_as_many_as_cores_with_a_note(capsys) -> None:
     import os
 
-    from hybridnav.eval.executors import local_workers
+    from hybridnav.eval.closed_loop.executors import local_workers
 
     cores = len(os.sched_getaffinity(0))
     assert local_workers(cores) == cores and capsys.readouterr().err == ""
@@ -339,7 +339,7 @@ def test_table_i_refuses_recordings_from_a_shipped_models_training_worlds(tmp_pa
 def test_a_plugin_class_without_a_docstring_is_not_described_by_its_base() -> None:
     from torch import nn
 
-    from hybridnav.eval.schema_doc import _summary
+    from hybridnav.eval.closed_loop.schema_doc import _summary
 
     class Bare(nn.Module):
         pass

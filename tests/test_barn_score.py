@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hybridnav.eval.metrics import barn_score, episode_metrics
+from hybridnav.eval.closed_loop.metrics import barn_score, episode_metrics
 
 
 def test_the_clip_has_three_regimes():

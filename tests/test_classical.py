@@ -12,10 +12,10 @@ import tomllib
 from pathlib import Path
 
 from hybridnav.config import load_toml
-from hybridnav.eval.experiment import parse_experiment
+from hybridnav.eval.closed_loop.experiment import parse_experiment
+from hybridnav.eval.closed_loop.store import ResultStore
+from hybridnav.eval.closed_loop.sweep import run_sweep
 from hybridnav.eval.report import agent_class
-from hybridnav.eval.store import ResultStore
-from hybridnav.eval.sweep import run_sweep
 
 CONFIG = Path(__file__).resolve().parents[1] / "eval" / "configs" / "classical-vs-learned.toml"
 

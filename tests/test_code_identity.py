@@ -9,9 +9,9 @@ from pathlib import Path
 from test_bad_inputs import assert_refused, run_cli
 from test_eval_harness import agent, write_config
 
+from hybridnav.eval.closed_loop.store import CODE, ResultStore
+from hybridnav.eval.closed_loop.sweep import run_sweep
 from hybridnav.eval.report import write_report
-from hybridnav.eval.store import CODE, ResultStore
-from hybridnav.eval.sweep import run_sweep
 
 PLUGIN = '''
 import fake_components
@@ -81,7 +81,7 @@ def test_a_store_without_code_identity_resumes_and_reports(tmp_path: Path) -> No
 
 def test_a_built_in_component_is_identified_by_its_module_its_bases_and_the_hybridnav_version() -> None:
     from hybridnav.config import ComponentSpec
-    from hybridnav.eval.code_identity import component_code
+    from hybridnav.eval.closed_loop.code_identity import component_code
 
     code = component_code(ComponentSpec("tracker", "mpc", {}))
     assert code["version"].startswith("hybridnav ")

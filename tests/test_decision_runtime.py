@@ -18,7 +18,7 @@ from hybridnav.baselines.arcs import ArcFan
 from hybridnav.baselines.gnm import GNM
 from hybridnav.baselines.viking import ViKiNG
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.experiment import load_experiment
+from hybridnav.eval.closed_loop.experiment import load_experiment
 from hybridnav.models.lbpm import LBPM
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.runtime import decision_runtime

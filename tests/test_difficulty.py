@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from hybridnav.errors import HybridnavError
-from hybridnav.eval import difficulty as D
+from hybridnav.eval.closed_loop import difficulty as D
+from hybridnav.eval.report.plots import plot_success_vs_difficulty
 from hybridnav.eval.stats import wilson_interval
 from hybridnav.types import RasterMap
 
@@ -181,5 +182,5 @@ def test_quantile_bins_hold_similar_counts_and_rates_follow_difficulty():
 
 
 def test_the_plot_is_written(tmp_path):
-    out = D.plot_success_vs_difficulty(rows(), "clearance_min_m", tmp_path / "s.png", bins=4)
+    out = plot_success_vs_difficulty(rows(), "clearance_min_m", tmp_path / "s.png", bins=4)
     assert out.stat().st_size > 1000 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

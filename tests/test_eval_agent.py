@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from hybridnav.config import ComponentSpec
-from hybridnav.eval.agent import build_agent
-from hybridnav.eval.episode import run_episode
-from hybridnav.eval.scenarios import EpisodePlan
-from hybridnav.eval.specs import AgentSpec, ScenarioSpec
+from hybridnav.eval.closed_loop.agent import build_agent
+from hybridnav.eval.closed_loop.episode import run_episode
+from hybridnav.eval.closed_loop.scenarios import EpisodePlan
+from hybridnav.eval.closed_loop.specs import AgentSpec, ScenarioSpec
 from hybridnav.geometry import point_to_polyline
 from hybridnav.interfaces import GlobalPlanner
 from hybridnav.nav.config import StackConfig

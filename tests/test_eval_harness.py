@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.experiment import load_experiment
-from hybridnav.eval.metrics import displacement, episode_metrics, spl
+from hybridnav.eval.closed_loop.experiment import load_experiment
+from hybridnav.eval.closed_loop.metrics import displacement, episode_metrics, spl
+from hybridnav.eval.closed_loop.store import ResultStore
+from hybridnav.eval.closed_loop.sweep import run_sweep
 from hybridnav.eval.report import write_report
-from hybridnav.eval.store import ResultStore
-from hybridnav.eval.sweep import run_sweep
 
 PY = sys.executable
 

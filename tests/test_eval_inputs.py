@@ -15,9 +15,9 @@ from test_eval_harness import agent, write_config
 from hybridnav.checkpoint import save_checkpoint
 from hybridnav.cli.main import main
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.experiment import load_experiment
-from hybridnav.eval.store import ResultStore
-from hybridnav.eval.sweep import run_sweep
+from hybridnav.eval.closed_loop.experiment import load_experiment
+from hybridnav.eval.closed_loop.store import ResultStore
+from hybridnav.eval.closed_loop.sweep import run_sweep
 
 
 def fan_checkpoint(path: Path, seed: int = 0) -> Path:
@@ -142,7 +142,7 @@ def test_eval_run_exits_non_zero_while_the_store_holds_failed_episodes(tmp_path:
 
 def test_reproduce_experiment_is_checked_once_its_checkpoints_are_trained(tmp_path: Path) -> None:
     from hybridnav.cli.reproduce import PLANS, experiment_with_checkpoints
-    from hybridnav.eval.experiment import parse_experiment
+    from hybridnav.eval.closed_loop.experiment import parse_experiment
 
     doc = experiment_with_checkpoints(PLANS["quick"].experiment, tmp_path, "rough")
     experiment = parse_experiment(doc, tmp_path / "x.toml")  # before training: parses, reads no checkpoint

@@ -10,10 +10,10 @@ import pytest
 
 from hybridnav.config import ComponentSpec
 from hybridnav.errors import HybridnavError
+from hybridnav.eval.closed_loop.specs import AgentSpec, EpisodeTask, ScenarioSpec
+from hybridnav.eval.closed_loop.store import ResultStore
 from hybridnav.eval.report import write_report
-from hybridnav.eval.specs import AgentSpec, EpisodeTask, ScenarioSpec
 from hybridnav.eval.stats import geometric_mean_ci, mcnemar_exact, wilson_interval
-from hybridnav.eval.store import ResultStore
 
 
 def spec(kind: str, name: str, **params: object) -> ComponentSpec:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from hybridnav.eval.experiment import ExperimentSettings, agent_schema
-from hybridnav.eval.schema_doc import attribute_docs, experiment_reference
-from hybridnav.eval.specs import AgentSpec, ScenarioSpec
+from hybridnav.eval.closed_loop.experiment import ExperimentSettings, agent_schema
+from hybridnav.eval.closed_loop.schema_doc import attribute_docs, experiment_reference
+from hybridnav.eval.closed_loop.specs import AgentSpec, ScenarioSpec
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.topomap import TopomapConfig
 

@@ -15,8 +15,8 @@ import json
 import math
 from pathlib import Path
 
-from hybridnav.eval.store import ResultStore
-from hybridnav.eval.sweep import run_sweep
+from hybridnav.eval.closed_loop.store import ResultStore
+from hybridnav.eval.closed_loop.sweep import run_sweep
 
 DATA = Path(__file__).resolve().parent / "data"
 

@@ -1,7 +1,7 @@
 """GBPM learns the map from where robots drove, scored against the truth of a world it never saw.
 
 Small rough worlds (40 m), dense camera-free routes as the only label, a narrow U-Net trained for a few
-hundred steps; the map is then scored by hybridnav.eval.map_quality against the unseen world's true
+hundred steps; the map is then scored by hybridnav.eval.offline.map_quality against the unseen world's true
 traversability. The same score on a constant map is 0.5, so a GBPM that learned nothing fails here.
 """
 
@@ -14,8 +14,8 @@ import torch
 from hybridnav.data.coverage_worlds import CoverageWorld, coverage_mask
 from hybridnav.data.gbpm_tiles import GBPMTiles
 from hybridnav.data.map_routes import RouteConfig, drive_routes
-from hybridnav.eval.map_quality import auroc_between
-from hybridnav.eval.truth_classes import TRAVERSABLE_CLASSES, world_terrain_classes
+from hybridnav.eval.offline.map_quality import auroc_between
+from hybridnav.eval.offline.truth_classes import TRAVERSABLE_CLASSES, world_terrain_classes
 from hybridnav.models.gbpm import GBPM, GBPMGlobalModel
 from hybridnav.sim.world import MujocoOutdoorWorld
 

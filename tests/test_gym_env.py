@@ -20,10 +20,10 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import hybridnav.gym  # noqa: E402, F401  (registers the environments)
 from hybridnav.errors import HybridnavError  # noqa: E402
-from hybridnav.eval.episode import downsample, run_task  # noqa: E402
-from hybridnav.eval.experiment import parse_experiment  # noqa: E402
-from hybridnav.eval.gym_env import NavigationEnv  # noqa: E402
-from hybridnav.eval.metrics import FAILURES  # noqa: E402
+from hybridnav.eval.closed_loop.episode import downsample, run_task  # noqa: E402
+from hybridnav.eval.closed_loop.experiment import parse_experiment  # noqa: E402
+from hybridnav.eval.closed_loop.gym_env import NavigationEnv  # noqa: E402
+from hybridnav.eval.closed_loop.metrics import FAILURES  # noqa: E402
 from hybridnav.sim.world import MujocoOutdoorWorld  # noqa: E402
 
 WORLD = {"size_m": 40}
@@ -127,8 +127,8 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "gymnasium
 
 def test_the_docs_example_runs_through_gymnasium_and_eval_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     """docs/gymnasium.md: the scripted policy through the environment, then as a plugin scored by the harness."""
-    from hybridnav.eval.store import ResultStore
-    from hybridnav.eval.sweep import run_sweep
+    from hybridnav.eval.closed_loop.store import ResultStore
+    from hybridnav.eval.closed_loop.sweep import run_sweep
 
     monkeypatch.syspath_prepend(str(EXAMPLE))
     from run_policy import run

@@ -306,7 +306,7 @@ def test_the_bev_summary_is_built_while_an_episode_is_recorded(tmp_path: Path) -
     BEV energy image only while it is on (the decision step itself never builds the grid)."""
     from types import SimpleNamespace
 
-    from hybridnav.eval.recording import EpisodeRecorder
+    from hybridnav.eval.closed_loop.recording import EpisodeRecorder
 
     model = tiny().eval()
     frames = make_batch(samples=4)["frames"]

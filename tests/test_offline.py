@@ -18,7 +18,14 @@ from hybridnav.data.recon import write_recon
 from hybridnav.data.samples import SampleIndex
 from hybridnav.data.synthetic import drive, synthetic_record
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.offline import FarClosePairs, cluster_share, far_close_correct, parse_models, run_offline, within
+from hybridnav.eval.offline.temporal_distance import (
+    FarClosePairs,
+    cluster_share,
+    far_close_correct,
+    parse_models,
+    run_offline,
+    within,
+)
 from hybridnav.interfaces import LearnedLocalModel, LocalPlanner
 from hybridnav.train.local_data import CONTEXT_SIZE, LocalTrainingData, read_trajectories, split_trajectories
 from hybridnav.types import Candidates
@@ -337,7 +344,7 @@ def test_resume_refuses_another_neighbour_run(data_dir, tmp_path):
 
 
 def test_action_figures_on_hand_made_paths():
-    from hybridnav.eval.offline_actions import action_figures, path_scores
+    from hybridnav.eval.offline.actions import action_figures, path_scores
 
     rng = np.random.default_rng(0)
     label = np.cumsum(rng.normal([0.25, 0.0], [0.02, 0.05], (50, 5, 2)), axis=1)

@@ -14,7 +14,7 @@ from test_nav_stack import PeriodTracker
 from hybridnav.baselines.gnm import GNM
 from hybridnav.cli.main import main
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.experiment import load_experiment
+from hybridnav.eval.closed_loop.experiment import load_experiment
 from hybridnav.models.gbpm import GBPM, GBPMGlobalModel
 from hybridnav.models.lbpm import LBPM
 from hybridnav.nav.config import StackConfig

@@ -148,7 +148,7 @@ def test_a_pretrained_reference_resolves_and_an_unknown_one_is_one_line(shipped:
 
 
 def test_an_experiment_names_a_shipped_checkpoint_and_its_provenance_says_so(shipped: Path, monkeypatch, tmp_path):
-    from hybridnav.eval.experiment import parse_experiment
+    from hybridnav.eval.closed_loop.experiment import parse_experiment
 
     monkeypatch.setattr(pretrained, "ROOT", shipped)
     doc = {
@@ -227,8 +227,8 @@ def test_the_pretrained_plan_scores_shipped_weights_on_unseen_worlds(shipped: Pa
     """The commands `--plan pretrained` issues: no training, fresh data seeds, every recording scored, and a
     closed loop whose learned agents all run `pretrained:<model>` (the sub-commands are tested on their own)."""
     import hybridnav.cli.reproduce as reproduce
+    import hybridnav.eval.closed_loop.sweep as sweep
     import hybridnav.eval.report as report
-    import hybridnav.eval.sweep as sweep
     from hybridnav.cli.main import main
     from hybridnav.config import load_toml
 

@@ -24,8 +24,8 @@ from test_import_bag import recording, topics_file, write_bag
 from hybridnav.cli.main import main
 from hybridnav.data.recon import write_recon
 from hybridnav.data.synthetic import drive, synthetic_record
-from hybridnav.eval.replay import ReplaySettings, path_errors, replay
-from hybridnav.eval.replay_views import image_strip
+from hybridnav.eval.offline.replay import ReplaySettings, path_errors, replay
+from hybridnav.eval.offline.replay_views import image_strip
 from hybridnav.pretrained import pretrained_dir
 from hybridnav.types import CameraModel
 

@@ -6,9 +6,9 @@ import csv
 from pathlib import Path
 
 from hybridnav.config import ComponentSpec
+from hybridnav.eval.closed_loop.specs import AgentSpec, EpisodeTask, ScenarioSpec
+from hybridnav.eval.closed_loop.store import ResultStore
 from hybridnav.eval.report import write_report
-from hybridnav.eval.specs import AgentSpec, EpisodeTask, ScenarioSpec
-from hybridnav.eval.store import ResultStore
 
 
 def spec(kind: str, name: str, **params: object) -> ComponentSpec:

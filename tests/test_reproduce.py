@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from hybridnav.cli.reproduce import PLANS, experiment_with_checkpoints
-from hybridnav.eval.experiment import parse_experiment
+from hybridnav.eval.closed_loop.experiment import parse_experiment
 
 
 @pytest.mark.parametrize("plan", sorted(PLANS))
@@ -43,8 +43,8 @@ def test_quick_plan_experiment_validates_once_checkpoints_exist(tmp_path):
 def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all(tmp_path, monkeypatch):
     """The commands `--train-seeds 3` issues (the sub-commands themselves are tested on their own)."""
     import hybridnav.cli.reproduce as reproduce
+    import hybridnav.eval.closed_loop.sweep as sweep
     import hybridnav.eval.report as report
-    import hybridnav.eval.sweep as sweep
     from hybridnav.cli.main import main
 
     issued: list[list[str]] = []
@@ -89,8 +89,8 @@ def test_extended_trains_vint_and_nomad_after_the_plan_and_adds_their_agents(tmp
     """`--extended` on a finished plan: the plan's stages keep their times, ViNT and NoMaD train into OUT/vint
     and OUT/nomad, Table I scores all five, and the closed loop gains their agents in the same store."""
     import hybridnav.cli.reproduce as reproduce
+    import hybridnav.eval.closed_loop.sweep as sweep
     import hybridnav.eval.report as report
-    import hybridnav.eval.sweep as sweep
     from hybridnav.cli.main import main
     from hybridnav.config import load_toml
 

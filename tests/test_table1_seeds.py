@@ -12,8 +12,8 @@ from test_offline import LabelOracle, _records
 from hybridnav.checkpoint import save_checkpoint
 from hybridnav.data.recon import write_recon
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.offline import parse_models, run_offline
-from hybridnav.eval.seeds import comparison_lines, group_summary
+from hybridnav.eval.offline.seeds import comparison_lines, group_summary
+from hybridnav.eval.offline.temporal_distance import parse_models, run_offline
 from hybridnav.eval.stats import t_interval
 
 

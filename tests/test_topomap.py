@@ -11,11 +11,11 @@ import torch
 
 from hybridnav.config import ComponentSpec
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.agent import build_agent
-from hybridnav.eval.episode import run_episode
-from hybridnav.eval.scenarios import FreeSpace, sample_episode
-from hybridnav.eval.specs import AgentSpec, ScenarioSpec
-from hybridnav.eval.traversal import driver_route, node_poses, traversal_poses, traversal_views
+from hybridnav.eval.closed_loop.agent import build_agent
+from hybridnav.eval.closed_loop.episode import run_episode
+from hybridnav.eval.closed_loop.scenarios import FreeSpace, sample_episode
+from hybridnav.eval.closed_loop.specs import AgentSpec, ScenarioSpec
+from hybridnav.eval.closed_loop.traversal import driver_route, node_poses, traversal_poses, traversal_views
 from hybridnav.nav.frames import image_tensor
 from hybridnav.nav.topomap import TopologicalMap, TopomapConfig, localise
 from hybridnav.planners.grid import GridAStarPlanner

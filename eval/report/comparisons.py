@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from hybridnav.eval.code_identity import short_hash
-from hybridnav.eval.paired import compare, in_every_seed
+from hybridnav.eval.closed_loop.code_identity import short_hash
+from hybridnav.eval.closed_loop.store import CODE, PROVENANCE
 from hybridnav.eval.provenance import CheckpointProvenance, epoch_text
 from hybridnav.eval.report.grouping import (
     component_name,
@@ -17,9 +17,9 @@ from hybridnav.eval.report.grouping import (
     one_setting_groups,
     paper_key,
 )
+from hybridnav.eval.report.paired import compare, in_every_seed
 from hybridnav.eval.report.paper import CLAIM_ALPHA, PAPER_NAMES, PAPER_ORDER, PAPER_TABLE2
 from hybridnav.eval.report.tables import ReportTables
-from hybridnav.eval.store import CODE, PROVENANCE
 from hybridnav.eval.table import Table, fmt_interval, fmt_mean, fmt_rate, numbers
 
 

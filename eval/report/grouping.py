@@ -7,9 +7,9 @@ from collections import defaultdict
 from typing import Any
 
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.metrics import barn_score, spl
-from hybridnav.eval.specs import DIFFICULTY_BANDS, ScenarioSpec
-from hybridnav.eval.store import CODE, PROVENANCE, EpisodeRow
+from hybridnav.eval.closed_loop.metrics import barn_score, spl
+from hybridnav.eval.closed_loop.specs import DIFFICULTY_BANDS, ScenarioSpec
+from hybridnav.eval.closed_loop.store import CODE, PROVENANCE, EpisodeRow
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.registry import get
 

@@ -1,11 +1,15 @@
-"""The report's PNG plots: success against goal distance, and trajectories over the overhead map."""
+"""The report's PNG plots: success against goal distance and against measured difficulty, and trajectories over
+the overhead map."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from hybridnav.eval.closed_loop.difficulty import METRIC_LABELS, success_by_difficulty
 from hybridnav.eval.report.comparisons import Report
 from hybridnav.eval.stats import wilson_interval
 
@@ -99,3 +103,41 @@ def plot_trajectories(
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_success_vs_difficulty(
+    rows: Sequence[Mapping[str, Any]], metric: str, path: str | Path, bins: int | Sequence[float] = 4
+) -> Path:
+    """PNG of success rate per difficulty bin and agent, at each bin's median metric, Wilson bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = success_by_difficulty(rows, metric, bins)
+    agents = list(dict.fromkeys(t["agent"] for t in table))
+    xs_all = np.array([t["median"] for t in table if np.isfinite(t["median"])])
+    span = float(np.ptp(xs_all)) if len(xs_all) > 1 and np.ptp(xs_all) > 0 else 1.0
+    label = METRIC_LABELS.get(metric.removeprefix("difficulty_"), f"{metric} ({'m' if metric.endswith('_m') else '-'})")
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for k, agent in enumerate(agents):
+        mine = [t for t in table if t["agent"] == agent and t["n"] > 0]
+        if not mine:
+            continue
+        dodge = 0.012 * span * (k - (len(agents) - 1) / 2)  # identical curves stay visible side by side
+        x = np.array([t["median"] for t in mine]) + dodge
+        y = np.array([t["rate"] for t in mine])
+        err = np.clip([[t["rate"] - t["wilson_low"] for t in mine], [t["wilson_high"] - t["rate"] for t in mine]], 0, 1)
+        ax.errorbar(x, y, yerr=err, marker="osD^v<>ph*"[k % 10], capsize=3, label=agent)
+    n_bins = len({t["bin"] for t in table})
+    ax.set(
+        xlabel=f"{label}, bin median",
+        ylabel="success rate",
+        ylim=(-0.02, 1.02),
+        title=f"Success vs {metric}: {n_bins} bins, Wilson 95% intervals",
+    )
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -8,7 +8,8 @@ from functools import partial
 
 import numpy as np
 
-from hybridnav.eval.metrics import FAILURES
+from hybridnav.eval.closed_loop.metrics import FAILURES
+from hybridnav.eval.closed_loop.store import EpisodeRow
 from hybridnav.eval.report.grouping import (
     AGENT_CLASSES,
     DIFFICULTIES,
@@ -23,7 +24,6 @@ from hybridnav.eval.report.grouping import (
     row_order,
 )
 from hybridnav.eval.report.paper import PAPER_TABLE2, PAPER_TABLE3, PAPER_TRIALS
-from hybridnav.eval.store import EpisodeRow
 from hybridnav.eval.table import Table, fmt_mean, fmt_rate, numbers
 
 
@@ -151,8 +151,8 @@ class ReportTables:
         t = Table(
             "Failure reasons",
             ["agent", "scenario", "episodes", *FAILURES],
-            "Each episode's first cause (eval/episode.py failure_reason): tipped or stuck end an episode at once; "
-            "a contact fails it even if the goal is reached; otherwise time ran out.",
+            "Each episode's first cause (failure_reason, eval/closed_loop/metrics.py): tipped or stuck end an episode "
+            "at once; a contact fails it even if the goal is reached; otherwise time ran out.",
         )
         for agent in self.agents:
             for scenario in self.scenarios:

@@ -18,10 +18,9 @@ import math
 from pathlib import Path
 
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.difficulty import plot_success_vs_difficulty
+from hybridnav.eval.closed_loop.store import EpisodeRow, ResultStore
 from hybridnav.eval.report.comparisons import Report
-from hybridnav.eval.report.plots import plot_success_vs_distance, plot_trajectories
-from hybridnav.eval.store import EpisodeRow, ResultStore
+from hybridnav.eval.report.plots import plot_success_vs_difficulty, plot_success_vs_distance, plot_trajectories
 
 # Success against measured episode difficulty (docs/difficulty.md), beside success against distance.
 DIFFICULTY_PLOTS = ("difficulty_clearance_min_m", "difficulty_tortuosity", "difficulty_hazard_share")

@@ -78,7 +78,7 @@ def run_inspect(args: argparse.Namespace) -> int:
 def run_import_bag(args: argparse.Namespace) -> int:
     if args.keys:
         from hybridnav.data.bags.topics import TopicsFile
-        from hybridnav.eval.schema_doc import attribute_docs, key_table
+        from hybridnav.eval.closed_loop.schema_doc import attribute_docs, key_table
         from hybridnav.schema import schema_of
 
         print("\n".join(key_table(schema_of(TopicsFile), attribute_docs(TopicsFile))))

@@ -12,13 +12,13 @@ import argparse
 from pathlib import Path
 
 from hybridnav.cli.params import count_or_zero, finite, key_value
-from hybridnav.eval.executors import EXECUTORS
+from hybridnav.eval.closed_loop.executors import EXECUTORS
 from hybridnav.outputs import check_not_an_input, check_output_dir
 
 
 def run_offline(args: argparse.Namespace) -> int:
-    from hybridnav.eval.offline import parse_models
-    from hybridnav.eval.offline import run_offline as score
+    from hybridnav.eval.offline.temporal_distance import parse_models
+    from hybridnav.eval.offline.temporal_distance import run_offline as score
 
     check_output_dir(args.out)
     check_not_an_input(args.out, {"--data": args.data})
@@ -51,7 +51,7 @@ def failed_line(summary: dict, rerun: str) -> str | None:
 
 
 def run_sweep(args: argparse.Namespace) -> int:
-    from hybridnav.eval.sweep import run_sweep as sweep
+    from hybridnav.eval.closed_loop.sweep import run_sweep as sweep
 
     check_output_dir(args.out)
     summary = sweep(
@@ -76,7 +76,7 @@ def run_sweep(args: argparse.Namespace) -> int:
 
 def run_validate(args: argparse.Namespace) -> int:
     from hybridnav.config import load_toml
-    from hybridnav.eval.experiment import parse_experiment
+    from hybridnav.eval.closed_loop.experiment import parse_experiment
 
     experiment = parse_experiment(load_toml(args.config), Path(args.config))
     inputs = experiment.check_inputs()
@@ -100,7 +100,7 @@ def run_validate(args: argparse.Namespace) -> int:
 
 def run_map(args: argparse.Namespace) -> int:
     from hybridnav.costmap import CostTransform
-    from hybridnav.eval.map_eval import parse_map_models, score_maps, write_map_report
+    from hybridnav.eval.offline.map_eval import parse_map_models, score_maps, write_map_report
 
     check_output_dir(args.out)
     specs = parse_map_models(args.models)
@@ -127,7 +127,7 @@ def run_report(args: argparse.Namespace) -> int:
 
 
 def run_keys(args: argparse.Namespace) -> int:
-    from hybridnav.eval.schema_doc import experiment_reference, plugin_reference
+    from hybridnav.eval.closed_loop.schema_doc import experiment_reference, plugin_reference
 
     print(plugin_reference() if args.plugins else experiment_reference(), end="")
     return 0

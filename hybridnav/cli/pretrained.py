@@ -45,7 +45,7 @@ def generate_check_set(parser: argparse.ArgumentParser, out: Path, terrain: str)
 
 def check_figures(data: Path, models: list[str], out: Path) -> dict[str, list[float]]:
     """Far/close [value, low, high] of each shipped local model on every recording of `data`."""
-    from hybridnav.eval.offline import run_offline
+    from hybridnav.eval.offline.temporal_distance import run_offline
     from hybridnav.pretrained import PREFIX
 
     rows = run_offline(data, {m: Path(f"{PREFIX}{m}") for m in models}, out, device="cpu", every_recording=True)
@@ -60,7 +60,7 @@ MAP_CHECK_TOLERANCE = 0.01  # AUROC; the same weights on the same worlds agree t
 def check_map(terrain: str) -> dict[str, float]:
     """The shipped GBPM's mean AUROC and spread against the truth on MAP_CHECK_WORLDS."""
     from hybridnav.costmap import CostTransform
-    from hybridnav.eval.map_eval import ModelSpec, score_maps, summary_rows
+    from hybridnav.eval.offline.map_eval import ModelSpec, score_maps, summary_rows
     from hybridnav.pretrained import PREFIX
 
     spec = ModelSpec("gbpm", "gbpm", f"{PREFIX}gbpm")

@@ -1,6 +1,6 @@
 """`hybridnav replay RECORDING... --models NAME=CKPT... --out DIR`: each local model, open loop, over recordings.
 
-The verb only parses and prints; the pipeline is hybridnav.eval.replay (docs/data.md shows what it writes).
+The verb only parses and prints; the pipeline is hybridnav.eval.offline.replay (docs/data.md shows what it writes).
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from hybridnav.outputs import check_output_dir
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from hybridnav.eval.offline import parse_models
-    from hybridnav.eval.replay import ReplaySettings, replay
+    from hybridnav.eval.offline.replay import ReplaySettings, replay
+    from hybridnav.eval.offline.temporal_distance import parse_models
 
     check_output_dir(args.out)
     overhead = gbpm = None

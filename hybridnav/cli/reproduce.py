@@ -299,9 +299,9 @@ def _train_all(args: argparse.Namespace, plan: Plan, out: Path, log: StageLog, m
 def run(args: argparse.Namespace) -> int:
     from hybridnav.cli.eval import failed_line, sweep_line
     from hybridnav.device import resolve_device
-    from hybridnav.eval.experiment import parse_experiment
+    from hybridnav.eval.closed_loop.experiment import parse_experiment
+    from hybridnav.eval.closed_loop.sweep import run_sweep
     from hybridnav.eval.report import write_report
-    from hybridnav.eval.sweep import run_sweep
 
     if args.quick and args.plan not in (None, "quick"):
         raise HybridnavError(f"--quick and --plan {args.plan} disagree; give one of them")

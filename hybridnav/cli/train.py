@@ -239,7 +239,7 @@ def _train(args: argparse.Namespace) -> int:
         kind, select = "network", Selection("val_auroc", higher_is_better=True)
     else:
         model, data = _local(args, profile)
-        from hybridnav.eval.offline import distance_metrics
+        from hybridnav.eval.offline.temporal_distance import distance_metrics
 
         kind, evaluate = "local_model", distance_metrics
         select = Selection("val_far_close", higher_is_better=True)  # Table I's headline figure

@@ -7,7 +7,7 @@ models see identical (current, goal, label) sets and their Table I rows are comp
 
 The split is by recording (data_dir/split.json, see hybridnav.data.split): pieces that a reader
 cut out of one file at bad rows share a recording and always land on the same side. Training reads
-the train and validation sides only; the test side is Table I's (eval/offline.py).
+the train and validation sides only; the test side is Table I's (eval/offline/temporal_distance.py).
 """
 
 from __future__ import annotations

@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.code_identity import code_change
-from hybridnav.eval.specs import EpisodeTask
+from hybridnav.eval.closed_loop.code_identity import code_change
+from hybridnav.eval.closed_loop.specs import EpisodeTask
 
 STORE_NAME = "results.sqlite"
 PROVENANCE = "provenance"  # key of a row's agent_config: the checkpoints and files the agent ran with

@@ -21,8 +21,8 @@ import weakref
 import numpy as np
 
 from hybridnav.costmap import cost_to_probability
-from hybridnav.eval.scenarios import ROBOT_CLEARANCE_M, EpisodePlan, FreeSpace
-from hybridnav.eval.specs import ScenarioSpec
+from hybridnav.eval.closed_loop.scenarios import ROBOT_CLEARANCE_M, EpisodePlan, FreeSpace
+from hybridnav.eval.closed_loop.specs import ScenarioSpec
 from hybridnav.interfaces import World
 from hybridnav.lru import LRUCache
 from hybridnav.nav.config import StackConfig

@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from hybridnav.eval.metrics import episode_metrics, failure_reason
-from hybridnav.eval.scenarios import EpisodePlan
-from hybridnav.eval.specs import ScenarioSpec
+from hybridnav.eval.closed_loop.metrics import episode_metrics, failure_reason
+from hybridnav.eval.closed_loop.scenarios import EpisodePlan
+from hybridnav.eval.closed_loop.specs import ScenarioSpec
 
 
 @dataclass

@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 from hybridnav.config import ComponentSpec
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.inputs import identity
+from hybridnav.eval.closed_loop.inputs import identity
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.stack import check_components
 from hybridnav.nav.topomap import TopomapConfig
@@ -153,7 +153,7 @@ class ScenarioSpec:
     """Give each episode a prior traversal for agents with `topological_map = true`: the front camera's view every
     traversal_dt_s along the route a driver takes from the start through every goal over the world's true cost
     (the ceiling's map and the experiment's reference planner), rendered once per episode, the same for every
-    agent (hybridnav/eval/traversal.py). It changes nothing for other agents."""
+    agent (eval/closed_loop/traversal.py). It changes nothing for other agents."""
     traversal_dt_s: Annotated[float, Range(gt=0.0, le=60.0)] = 1.0
     """Traversal: seconds of driving between two node images, visualnav's create_topomap.py --dt (docs/facts.md)."""
     traversal_speed_m_s: Annotated[float, Range(gt=0.0, le=10.0)] = 1.2

@@ -28,12 +28,12 @@
     world = { gnss_noise_m = 1.0 }     # degradation knobs override [world]
 
 Every key, with its type, default and meaning, is listed in docs/experiments.md, generated from the
-dataclasses below and the components' signatures (hybridnav.eval.schema_doc). Tables are checked by
+dataclasses below and the components' signatures (hybridnav.eval.closed_loop.schema_doc). Tables are checked by
 the one signature and type-hint checker components use (hybridnav.schema), so every default lives
 once, in the dataclass or signature that uses it. Relative paths (checkpoints, plugin .py files,
 world overrides) resolve against the experiment file's own folder, not the current directory; numbers
 must be finite; every checkpoint and file named must exist, and a checkpoint must hold the model its
-table declares (Experiment.check_inputs, hybridnav.eval.inputs). Every error names the file and the
+table declares (Experiment.check_inputs, hybridnav.eval.closed_loop.inputs). Every error names the file and the
 key, so a typo fails in a second rather than an hour into a sweep.
 """
 
@@ -53,9 +53,9 @@ import torch
 from hybridnav.config import ComponentSpec, check_finite, load_toml, parse_component, resolve_path
 from hybridnav.device import resolve_device
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.code_identity import agent_code
-from hybridnav.eval.inputs import checkpoint_input, component_inputs
-from hybridnav.eval.specs import COMPONENT_KEYS, DIFFICULTY_BANDS, AgentSpec, EpisodeTask, ScenarioSpec
+from hybridnav.eval.closed_loop.code_identity import agent_code
+from hybridnav.eval.closed_loop.inputs import checkpoint_input, component_inputs
+from hybridnav.eval.closed_loop.specs import COMPONENT_KEYS, DIFFICULTY_BANDS, AgentSpec, EpisodeTask, ScenarioSpec
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.nav.config import STACK_KEYS, StackConfig
 from hybridnav.nav.runtime import onnxruntime_problem, runtime_refusal
@@ -119,7 +119,7 @@ class Experiment:
         """The full grid in a fixed order, grouped by world, so each worker reuses the worlds it built.
 
         inputs: check_inputs()'s result, so the resume guard and the store see each file's content. Each task
-        carries the code identity of its agent's components (hybridnav.eval.code_identity)."""
+        carries the code identity of its agent's components (hybridnav.eval.closed_loop.code_identity)."""
         out = []
         for agent in self.agents:
             code = agent_code(

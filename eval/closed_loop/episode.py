@@ -26,12 +26,12 @@ import cv2
 import numpy as np
 
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.agent import Agent, build_agent
-from hybridnav.eval.experiment import import_plugins
-from hybridnav.eval.outcome import EpisodeOutcome
-from hybridnav.eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
-from hybridnav.eval.specs import AgentSpec, EpisodeTask, ScenarioSpec
-from hybridnav.eval.traversal import traversal_poses, traversal_views
+from hybridnav.eval.closed_loop.agent import Agent, build_agent
+from hybridnav.eval.closed_loop.experiment import import_plugins
+from hybridnav.eval.closed_loop.outcome import EpisodeOutcome
+from hybridnav.eval.closed_loop.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
+from hybridnav.eval.closed_loop.specs import AgentSpec, EpisodeTask, ScenarioSpec
+from hybridnav.eval.closed_loop.traversal import traversal_poses, traversal_views
 from hybridnav.gl import choose_gl_backend
 from hybridnav.interfaces import World
 from hybridnav.lru import LRUCache
@@ -298,7 +298,7 @@ def _run_task(task: EpisodeTask, result: dict[str, Any]) -> None:
     seed_everything(derive_seed("run", task.agent.name, task.scenario.name, task.seed))
     recorder = None
     if task.record_path:
-        from hybridnav.eval.recording import EpisodeRecorder
+        from hybridnav.eval.closed_loop.recording import EpisodeRecorder
 
         recorder = EpisodeRecorder(task.record_path, f"{task.agent.name} / {task.scenario.name} / {task.seed}")
     metrics, traj = run_episode(

@@ -12,7 +12,7 @@ GBPM probability map when one is given.
 
 Per frame: the displacement error of the chosen candidate (ADE and FDE over the horizon the recording covers)
 and of the best of K against the recorded future, and the chosen candidate's temporal-distance prediction
-beside the goal's true distance in steps. Written: replay.rrd (entities in hybridnav.eval.replay_views),
+beside the goal's true distance in steps. Written: replay.rrd (entities in hybridnav.eval.offline.replay_views),
 contact_sheet.png and replay.json (per-model means and the checkpoints' provenance).
 """
 
@@ -33,9 +33,9 @@ from hybridnav.checkpoint import load_model
 from hybridnav.data.formats import detect_format
 from hybridnav.device import resolve_device
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.offline import checked_local_models
+from hybridnav.eval.offline.replay_views import FrameView, ReplayLog, write_contact_sheet
+from hybridnav.eval.offline.temporal_distance import checked_local_models
 from hybridnav.eval.provenance import provenance_line
-from hybridnav.eval.replay_views import FrameView, ReplayLog, write_contact_sheet
 from hybridnav.geometry import world_to_robot, wrap_angle
 from hybridnav.interfaces import GlobalModel, LocalPlanner
 from hybridnav.nav.config import StackConfig

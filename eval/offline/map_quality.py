@@ -4,8 +4,8 @@ A map's own training metric cannot say whether it is right: the shipped GBPM of 
 validation AUROC of 0.50 and put out 0.316 on every cell. The simulator knows what every cell is, so a map is
 scored here on what it is for:
 - AUROC of traversable vs untraversable cells (threshold-free, as the cost transform uses the map);
-- per truth class (hybridnav.eval.truth_classes), the mean probability and the AUROC against open ground, so a map
-  that is right on average but blind to deep mud says so;
+- per truth class (hybridnav.eval.offline.truth_classes), the mean probability and the AUROC against open ground, so
+  a map that is right on average but blind to deep mud says so;
 - calibration: expected calibration error of p as the chance a cell is traversable (10 equal-width bins);
 - spread: the standard deviation of p over the map, and its 5–95% range, beside 0 for a constant map;
 - routes: A* on the map's cost (inflated as the stack inflates it) between random pairs, scored on the truth:
@@ -23,7 +23,7 @@ import numpy as np
 
 from hybridnav.costmap import CostTransform, inflate
 from hybridnav.distance import exact_distance
-from hybridnav.eval.truth_classes import CLASS_NAMES, TRAVERSABLE_CLASSES, TerrainClass
+from hybridnav.eval.offline.truth_classes import CLASS_NAMES, TRAVERSABLE_CLASSES, TerrainClass
 from hybridnav.models.gbpm import coverage_auroc
 from hybridnav.nav.config import StackConfig
 from hybridnav.planners.grid import GridAStarPlanner

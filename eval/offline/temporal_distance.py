@@ -41,7 +41,7 @@ from hybridnav.checkpoint import load_model, read_config
 from hybridnav.data.samples import SampleIndex, frames_needed
 from hybridnav.device import resolve_device
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.offline_actions import (
+from hybridnav.eval.offline.actions import (
     ACTION_HEADER,
     ACTION_NOTE,
     action_samples,
@@ -49,6 +49,7 @@ from hybridnav.eval.offline_actions import (
     reference_figures,
     score_actions,
 )
+from hybridnav.eval.offline.seeds import group_summary, seed_label, seed_table
 from hybridnav.eval.provenance import (
     SHORT_HASH,
     CheckpointProvenance,
@@ -56,7 +57,6 @@ from hybridnav.eval.provenance import (
     provenance_line,
     require_model,
 )
-from hybridnav.eval.seeds import group_summary, seed_label, seed_table
 from hybridnav.eval.stats import bootstrap_ci
 from hybridnav.eval.table import fmt_interval, markdown_table
 from hybridnav.interfaces import require_learned

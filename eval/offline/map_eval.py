@@ -2,7 +2,7 @@
 
 Every model named, plus two fixed rows: `ground-truth` (the sanity row, which must score 1.0) and a constant
 0.5 map (the reference a map that learned nothing scores). Each world is built once and every model predicts
-on its overhead image; the metrics are hybridnav.eval.map_quality's. Writes map_quality.md (the table, with
+on its overhead image; the metrics are hybridnav.eval.offline.map_quality's. Writes map_quality.md (the table, with
 each checkpoint's provenance and the worlds), map_quality.csv (one row per model and world), and a PNG per
 world with the overhead image, the truth and each model's map side by side.
 """
@@ -19,7 +19,7 @@ import numpy as np
 
 from hybridnav.costmap import CostTransform, cost_to_probability
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.map_quality import (
+from hybridnav.eval.offline.map_quality import (
     auroc_between,
     calibration_error,
     class_scores,
@@ -27,9 +27,9 @@ from hybridnav.eval.map_quality import (
     route_scores,
     spread,
 )
+from hybridnav.eval.offline.truth_classes import TRAVERSABLE_CLASSES, world_terrain_classes
 from hybridnav.eval.provenance import checkpoint_provenance, provenance_line
 from hybridnav.eval.table import markdown_table
-from hybridnav.eval.truth_classes import TRAVERSABLE_CLASSES, world_terrain_classes
 from hybridnav.interfaces import GlobalModel, PrivilegedObserver
 from hybridnav.models.constant import ConstantGlobalModel
 from hybridnav.progress import bar
@@ -137,7 +137,7 @@ def score_maps(
             maps.update({label: _predict(m, w) for label, m in models.items()})
             rows.extend(score_world(label, prob, w, pair_list, transform, ws) for label, prob in maps.items())
             if pictures is not None:
-                from hybridnav.eval.map_pictures import write_map_picture
+                from hybridnav.eval.report.map_pictures import write_map_picture
 
                 write_map_picture(pictures / f"world{ws:06d}.png", w, maps)
         finally:

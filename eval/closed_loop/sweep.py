@@ -12,11 +12,11 @@ from typing import Any
 
 from hybridnav.config import load_toml
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.episode import world_key
-from hybridnav.eval.executors import make_executor
-from hybridnav.eval.experiment import Experiment, parse_experiment
-from hybridnav.eval.specs import EpisodeTask
-from hybridnav.eval.store import ResultStore
+from hybridnav.eval.closed_loop.episode import world_key
+from hybridnav.eval.closed_loop.executors import make_executor
+from hybridnav.eval.closed_loop.experiment import Experiment, parse_experiment
+from hybridnav.eval.closed_loop.specs import EpisodeTask
+from hybridnav.eval.closed_loop.store import ResultStore
 from hybridnav.lock import writer_lock
 from hybridnav.progress import bar
 

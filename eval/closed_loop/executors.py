@@ -20,8 +20,8 @@ from contextlib import contextmanager
 from typing import Any
 
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.episode import run_task
-from hybridnav.eval.specs import EpisodeTask
+from hybridnav.eval.closed_loop.episode import run_task
+from hybridnav.eval.closed_loop.specs import EpisodeTask
 
 OnResult = Callable[[EpisodeTask, dict[str, Any]], None]
 EXECUTORS = ("local", "ray")

@@ -1,6 +1,6 @@
 """Paired comparison of two agents on the episodes both ran: same scenario, world and seed.
 
-Every agent gets the same start and goals for a (scenario, seed) (hybridnav.eval.scenarios), so two
+Every agent gets the same start and goals for a (scenario, seed) (hybridnav.eval.closed_loop.scenarios), so two
 agents' episodes pair up, and a paired test resolves differences that two separate success rates
 with their wide intervals cannot: the exact McNemar test on the discordant pairs for success, and
 for efficiency the geometric mean of per-episode path-length ratios over the episodes both agents
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridnav.eval.closed_loop.store import EpisodeRow
 from hybridnav.eval.stats import bootstrap_ci, geometric_mean_ci, mcnemar_exact
-from hybridnav.eval.store import EpisodeRow
 
 
 @dataclass(frozen=True)

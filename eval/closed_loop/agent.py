@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import torch
 
-from hybridnav.eval.specs import AgentSpec
+from hybridnav.eval.closed_loop.specs import AgentSpec
 from hybridnav.interfaces import LearnedLocalModel, LocalPlanner
 from hybridnav.nav.stack import NavigationStack
 

@@ -186,5 +186,5 @@ ACTION_HEADER = ["model", "candidates", "ADE (m)", "FDE (m)", "cosine", "sideway
 ACTION_NOTE = (
     f"Actions: the first {ACTION_HORIZON} proposed waypoints ({ACTION_HORIZON / 4:g} s) toward a goal image "
     f"{GOAL_MIN}–{GOAL_MAX} frames ahead, against the recorded future, at most {MAX_SAMPLES} test samples "
-    "(eval/offline_actions.py). visualnav publishes no offline action figure for these models to compare with."
+    "(eval/offline/actions.py). visualnav publishes no offline action figure for these models to compare with."
 )

@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.difficulty import DifficultyField
-from hybridnav.eval.specs import ScenarioSpec
+from hybridnav.eval.closed_loop.difficulty import DifficultyField
+from hybridnav.eval.closed_loop.specs import ScenarioSpec
 from hybridnav.interfaces import GlobalPlanner, World
 from hybridnav.sim.terrain import under_canopy
 
@@ -43,7 +43,7 @@ class EpisodePlan:
     shortest_path_source: str  # "grid planner" or "straight line"
     goal_distance_m: float  # straight line start → final goal (Table II's bands)
     canopy_fraction: float = 0.0  # share of the route under tree canopy (route scenarios)
-    difficulty: dict[str, float] = field(default_factory=dict)  # BARN-style measures (eval/difficulty.py)
+    difficulty: dict[str, float] = field(default_factory=dict)  # BARN-style measures (eval/closed_loop/difficulty.py)
     traversal: np.ndarray | None = None  # (N, 3) node poses of a prior traversal, for topological agents
 
 

@@ -21,9 +21,9 @@ import numpy as np
 
 from hybridnav.config import ComponentSpec, parse_component
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.experiment import parse_scenario
-from hybridnav.eval.outcome import EpisodeOutcome
-from hybridnav.eval.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
+from hybridnav.eval.closed_loop.experiment import parse_scenario
+from hybridnav.eval.closed_loop.outcome import EpisodeOutcome
+from hybridnav.eval.closed_loop.scenarios import EpisodePlan, FreeSpace, derive_seed, sample_episode
 from hybridnav.geometry import robot_to_world, world_to_robot
 from hybridnav.nav.config import StackConfig
 from hybridnav.nav.goals import GoalTracker
