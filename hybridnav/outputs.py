@@ -36,7 +36,8 @@ def check_output_dir(path: str | Path, flag: str = "--out") -> Path:
         if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
             why = f"{existing}: {exc.strerror}); fix its permissions or"
         else:  # /proc answers "No such file or directory" for a folder that plainly exists
-            why = f"{existing} takes no new files, {exc.strerror.lower()} on creating one: not an ordinary folder);"
+            said = (exc.strerror or "an error").lower()
+            why = f"{existing} takes no new files, {said} on creating one: not an ordinary folder);"
         raise HybridnavError(f"{path}: output folder is not writable ({why} pass another {flag}") from exc
     free = shutil.disk_usage(existing).free
     if free < MIN_FREE_BYTES:

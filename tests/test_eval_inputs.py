@@ -141,8 +141,8 @@ def test_eval_run_exits_non_zero_while_the_store_holds_failed_episodes(tmp_path:
 
 
 def test_reproduce_experiment_is_checked_once_its_checkpoints_are_trained(tmp_path: Path) -> None:
-    from hybridnav.cli.reproduce import PLANS, experiment_with_checkpoints
     from hybridnav.eval.closed_loop.experiment import parse_experiment
+    from hybridnav.reproduce.plans import PLANS, experiment_with_checkpoints
 
     doc = experiment_with_checkpoints(PLANS["quick"].experiment, tmp_path, "rough")
     experiment = parse_experiment(doc, tmp_path / "x.toml")  # before training: parses, reads no checkpoint

@@ -118,8 +118,15 @@ def _core_modules() -> list[str]:
     return [m for m in top if m not in ENTRY_MODULES] + _modules("hybridnav/bev")
 
 
-ABOVE_COMPONENTS = ("hybridnav.cli", "hybridnav.eval", "hybridnav.nav", "hybridnav.train", "hybridnav.sim")
-# Layers run one way: cli → eval → nav → models, baselines, planners, control → the core. Each row names a
+ABOVE_COMPONENTS = (
+    "hybridnav.cli",
+    "hybridnav.reproduce",
+    "hybridnav.eval",
+    "hybridnav.nav",
+    "hybridnav.train",
+    "hybridnav.sim",
+)
+# Layers run one way: cli → reproduce → eval → nav → models, baselines, planners, control → the core. Each row names a
 # layer and what it may never reach, directly or through another module.
 RULES = {
     "core": (
@@ -137,6 +144,7 @@ RULES = {
         _modules("hybridnav/nav"),
         (
             "hybridnav.cli",
+            "hybridnav.reproduce",
             "hybridnav.eval",
             "hybridnav.train",
             "hybridnav.sim",
@@ -156,6 +164,7 @@ RULES = {
         _modules("hybridnav/sim"),
         (
             "hybridnav.cli",
+            "hybridnav.reproduce",
             "hybridnav.eval",
             "hybridnav.nav",
             "hybridnav.train",
@@ -171,8 +180,13 @@ RULES = {
         _modules("hybridnav/pretrained"),
         (*ABOVE_COMPONENTS, "hybridnav.models", "hybridnav.baselines", "hybridnav.planners", "hybridnav.data"),
     ),
-    "train": (_modules("hybridnav/train"), ("hybridnav.cli", "hybridnav.eval", "hybridnav.nav", "hybridnav.sim")),
-    "eval": (_modules("eval"), ("hybridnav.cli",)),
+    "train": (
+        _modules("hybridnav/train"),
+        ("hybridnav.cli", "hybridnav.reproduce", "hybridnav.eval", "hybridnav.nav", "hybridnav.sim"),
+    ),
+    "eval": (_modules("eval"), ("hybridnav.cli", "hybridnav.reproduce")),
+    # The pipeline runs the library's steps in order; it never reaches back into the command line.
+    "reproduce": (_modules("hybridnav/reproduce"), ("hybridnav.cli",)),
 }
 CASES = [(layer, module) for layer, (modules, _) in RULES.items() for module in modules]
 

@@ -293,20 +293,14 @@ def test_table_i_refuses_a_planner_without_distance_prediction(data_dir, tmp_pat
 
 
 def test_lifting_model_is_built_with_the_dataset_camera(data_dir):
-    import argparse
-
-    from hybridnav.cli.train import _local
     from hybridnav.train.profiles import get_profile
+    from hybridnav.train.run import local_model_and_data
 
-    args = argparse.Namespace(data=str(data_dir), dataset=None, model="lbpm", seed=0, neighbour_run=1, model_param=None)
-    model, data = _local(args, get_profile("tiny"))
+    model, data = local_model_and_data("lbpm", str(data_dir), get_profile("tiny"), seed=0, neighbour_run=1)
     camera = read_trajectories(data_dir)[0].camera
     assert model.camera.fx == pytest.approx(camera.fx) and np.allclose(model.camera.cam_to_robot, camera.cam_to_robot)
     assert data.model_context == model.context_size
-    _, vdata = _local(
-        argparse.Namespace(data=str(data_dir), dataset=None, model="viking", seed=0, neighbour_run=1, model_param=None),
-        get_profile("tiny"),
-    )
+    _, vdata = local_model_and_data("viking", str(data_dir), get_profile("tiny"), seed=0, neighbour_run=1)
     batch = next(iter(vdata.val_batches(4)))
     assert batch["context_idx"].shape[1] == 0  # ViKiNG: same samples, no context frames
 

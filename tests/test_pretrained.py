@@ -226,15 +226,15 @@ def test_a_shipped_checkpoint_names_the_command_that_retrains_the_set(fake_run: 
 def test_the_pretrained_plan_scores_shipped_weights_on_unseen_worlds(shipped: Path, monkeypatch, tmp_path):
     """The commands `--plan pretrained` issues: no training, fresh data seeds, every recording scored, and a
     closed loop whose learned agents all run `pretrained:<model>` (the sub-commands are tested on their own)."""
-    import hybridnav.cli.reproduce as reproduce
     import hybridnav.eval.closed_loop.sweep as sweep
     import hybridnav.eval.report as report
+    import hybridnav.reproduce.pipeline as reproduce
     from hybridnav.cli.main import main
     from hybridnav.config import load_toml
 
     monkeypatch.setattr(pretrained, "ROOT", shipped)
     issued: list[list[str]] = []
-    monkeypatch.setattr(reproduce, "_run", lambda parser, argv: issued.append(argv))
+    monkeypatch.setattr(reproduce, "run_step", lambda step: issued.append(step.argv))
     summary = {"ran": 0, "ok": 0, "failed": 0, "skipped": 0, "total": 0, "episodes_per_min": 0, "failed_in_store": 0}
     monkeypatch.setattr(sweep, "run_sweep", lambda *a: summary)
     monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")
@@ -264,7 +264,7 @@ def test_the_pretrained_plan_refuses_worlds_the_shipped_models_saw(shipped: Path
 
 # ------------------------------------------------------------------------------------------ the shipped set
 def test_every_shipped_checkpoint_matches_the_manifest_and_loads():
-    from hybridnav.cli.pretrained import verify_shipped
+    from hybridnav.eval.offline.shipped_check import verify_shipped
 
     doc = pretrained.manifest()
     assert {"lbpm", "gnm", "viking", "gbpm"} <= set(doc["checkpoints"])  # at least the paper's four
@@ -287,12 +287,11 @@ def test_the_classical_vs_learned_experiment_runs_on_the_shipped_weights_as_it_i
 
 def test_far_close_on_the_check_set_stays_within_the_recorded_interval(tmp_path: Path):
     """Regenerates the export's check set (world seeds no training used) and scores every shipped local model."""
-    from hybridnav.cli.main import build_parser
-    from hybridnav.cli.pretrained import _local_models, _terrain, check_figures, generate_check_set
+    from hybridnav.eval.offline.shipped_check import check_figures, generate_check_set, local_models, shipped_terrain
 
     doc = pretrained.manifest()
-    data = generate_check_set(build_parser(), tmp_path / "data", _terrain(doc))
-    now = check_figures(data, _local_models(doc), tmp_path / "table1")
+    data = generate_check_set(tmp_path / "data", shipped_terrain(doc))
+    now = check_figures(data, local_models(doc), tmp_path / "table1")
     for model, (value, _, _) in now.items():
         _, low, high = doc["check"]["far_close"][model]
         assert low <= value <= high, (model, value, low, high)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hybridnav.cli.eval import sweep_line
+from hybridnav.eval.closed_loop.sweep import sweep_line
 from hybridnav.progress import LogLines, bar, progress
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from hybridnav.cli.reproduce import PLANS, experiment_with_checkpoints
 from hybridnav.eval.closed_loop.experiment import parse_experiment
+from hybridnav.reproduce.plans import PLANS, experiment_with_checkpoints
 
 
 @pytest.mark.parametrize("plan", sorted(PLANS))
@@ -42,13 +42,13 @@ def test_quick_plan_experiment_validates_once_checkpoints_exist(tmp_path):
 
 def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all(tmp_path, monkeypatch):
     """The commands `--train-seeds 3` issues (the sub-commands themselves are tested on their own)."""
-    import hybridnav.cli.reproduce as reproduce
     import hybridnav.eval.closed_loop.sweep as sweep
     import hybridnav.eval.report as report
+    import hybridnav.reproduce.pipeline as reproduce
     from hybridnav.cli.main import main
 
     issued: list[list[str]] = []
-    monkeypatch.setattr(reproduce, "_run", lambda parser, argv: issued.append(argv))
+    monkeypatch.setattr(reproduce, "run_step", lambda step: issued.append(step.argv))
     monkeypatch.setattr(
         sweep,
         "run_sweep",
@@ -88,15 +88,15 @@ def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all
 def test_extended_trains_vint_and_nomad_after_the_plan_and_adds_their_agents(tmp_path, monkeypatch):
     """`--extended` on a finished plan: the plan's stages keep their times, ViNT and NoMaD train into OUT/vint
     and OUT/nomad, Table I scores all five, and the closed loop gains their agents in the same store."""
-    import hybridnav.cli.reproduce as reproduce
     import hybridnav.eval.closed_loop.sweep as sweep
     import hybridnav.eval.report as report
+    import hybridnav.reproduce.pipeline as reproduce
     from hybridnav.cli.main import main
     from hybridnav.config import load_toml
 
     issued: list[list[str]] = []
     stores: list[Path] = []
-    monkeypatch.setattr(reproduce, "_run", lambda parser, argv: issued.append(argv))
+    monkeypatch.setattr(reproduce, "run_step", lambda step: issued.append(step.argv))
     summary = {"ran": 0, "ok": 0, "failed": 0, "skipped": 0, "total": 0, "episodes_per_min": 0, "failed_in_store": 0}
     monkeypatch.setattr(sweep, "run_sweep", lambda experiment, store, *a: stores.append(store) or summary)
     monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")

@@ -105,3 +105,73 @@ def run_sweep(
         # None, not nan, when this invocation ran nothing (a resumed, complete sweep): there is no rate.
         "episodes_per_min": 60.0 * ran / elapsed if ran and elapsed > 0 else None,
     }
+
+
+def sweep_line(summary: dict[str, Any]) -> str:
+    """One line on what a sweep invocation did; the rate only when this invocation ran episodes."""
+    rate = f"; {summary['episodes_per_min']:.2f} episodes/min" if summary["episodes_per_min"] else ""
+    return (
+        f"{summary['ran']} episodes run ({summary['ok']} ok, {summary['failed']} failed), "
+        f"{summary['skipped']} already stored, {summary['total']} in the grid{rate}"
+    )
+
+
+def failed_line(summary: dict[str, Any], rerun: str) -> str | None:
+    """The line that says a store holds crashed episodes (None when it holds none); `rerun` is the command
+    that runs them again."""
+    if not summary["failed_in_store"]:
+        return None
+    return (
+        f"{summary['failed_in_store']} of {summary['total']} episodes in the store failed "
+        f"({summary['failed']} in this run); their errors are in the report's Failed runs table; "
+        f"{rerun} runs them again"
+    )
+
+
+def validate_experiment(config: str | Path) -> list[str]:
+    """`hybridnav eval validate`: the experiment file and every checkpoint and file it names checked, running
+    nothing; one line on its size, then one per input with its hash, and a warning for a near-constant map."""
+    from hybridnav.map_checks import constant_map_problem
+
+    experiment = parse_experiment(load_toml(config), Path(config))
+    inputs = experiment.check_inputs()
+    episodes = len(experiment.agents) * len(experiment.scenarios) * len(experiment.seeds)
+    lines = [
+        f"{config}: valid; {len(experiment.agents)} agents × {len(experiment.scenarios)} scenarios × "
+        f"{len(experiment.seeds)} seeds = {episodes} episodes"
+    ]
+    for agent, found in inputs.items():
+        for key, prov in found.items():
+            epoch = f", epoch {prov['epoch']}" if prov.get("epoch") is not None else ""
+            sha = prov.get("weights_sha256") or prov.get("sha256")
+            lines.append(f"  {agent} {key}: {prov['path']}" + (f" (sha256 {sha[:12]}{epoch})" if sha else ""))
+            problem = constant_map_problem(prov["path"]) if prov.get("name") == "gbpm" else None
+            if problem:
+                lines.append(f"  warning: {agent} {key}: {problem}")
+    return lines
+
+
+def sweep_command(
+    config: str | Path,
+    out: str | Path,
+    executor: str = "local",
+    workers: int = 1,
+    record: bool = False,
+    ray_address: str | None = None,
+    retry_failed: bool = False,
+    restart: bool = False,
+) -> int:
+    """`hybridnav eval run`: run_sweep, then one line on what it did and one per failed episode; returns 1 when
+    the store holds crashed episodes (the tables would be written, but a crashed episode is not a result)."""
+    from hybridnav.outputs import check_output_dir
+
+    check_output_dir(out)
+    summary = run_sweep(config, out, executor, workers, record, ray_address, retry_failed, restart)
+    print(f"{sweep_line(summary)}; store {summary['store']}")
+    for line in summary["failures"]:
+        print(f"failed: {line}")
+    failed = failed_line(summary, "the same command with --retry-failed")
+    if failed:
+        print(failed)
+        return 1
+    return 0

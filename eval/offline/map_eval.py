@@ -232,3 +232,33 @@ def write_map_report(
     path = out / "map_quality.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
+
+
+def run_map_eval(
+    models: list[str],
+    out: str | Path,
+    world_seed: int = 970000,
+    worlds: int = 5,
+    world: str = "mujoco-outdoor",
+    world_params: dict[str, Any] | None = None,
+    pairs: int = 50,
+    cost_weight: float = 1.0,
+    p_lethal: float = 0.05,
+    seed: int = 0,
+) -> Path:
+    """`hybridnav eval map`: every model in `models` (LABEL=CKPT or NAME) on `worlds` worlds from `world_seed`,
+    with the table, the CSV and a picture per world written into `out`; returns map_quality.md."""
+    from hybridnav.outputs import check_output_dir
+
+    check_output_dir(out)
+    specs = parse_map_models(models)
+    params = dict(world_params or {})
+    seeds = [world_seed + i for i in range(worlds)]
+    transform = CostTransform(weight=cost_weight, p_lethal=p_lethal)
+    out = Path(out)
+    rows = score_maps(specs, seeds, world, params, pairs, transform, seed, out / "pictures")
+    setting = f"{world} {params}; routes on cost 1 + {cost_weight:g}·(−log p), lethal below p = {p_lethal:g}"
+    path = write_map_report(rows, out, specs, seeds, setting)
+    print(path.read_text(encoding="utf-8"))
+    print(f"wrote {path}, {out / 'map_quality.csv'} and a picture per world in {out / 'pictures'}")
+    return path

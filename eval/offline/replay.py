@@ -262,3 +262,36 @@ def replay(
     }
     (out / "replay.json").write_text(json.dumps(summary, indent=2, default=str), encoding="utf-8")
     return summary
+
+
+def replay_command(
+    recordings: Sequence[str | Path],
+    models: Sequence[str],
+    out_dir: str | Path,
+    settings: ReplaySettings,
+    overhead: str | Path | None = None,
+    gbpm: str | Path | None = None,
+) -> dict[str, Any]:
+    """`hybridnav replay`: replay() on NAME=CKPT specs, with the GBPM view from an overhead image and a GBPM
+    checkpoint when both are given, printing what each model did; returns the summary."""
+    from hybridnav.data.raster_io import load_overhead
+    from hybridnav.eval.offline.temporal_distance import parse_models
+    from hybridnav.models.gbpm import GBPMGlobalModel
+    from hybridnav.outputs import check_output_dir
+
+    check_output_dir(out_dir)
+    image = None if overhead is None else load_overhead(Path(overhead), None, None, None)
+    model = None if gbpm is None else GBPMGlobalModel(checkpoint=gbpm, device=settings.device)
+    summary = replay(recordings, parse_models(models), out_dir, settings, image, model)
+    out = Path(out_dir)
+    print(f"{summary['frames']} frames replayed in {summary['seconds']:.1f} s (selector {summary['selector']})")
+    for label, row in summary["models"].items():
+        print(
+            f"  {label}: ADE {row['ade_m']:.2f} m, FDE {row['fde_m']:.2f} m, best of K ADE {row['best_ade_m']:.2f} m "
+            "against the recorded future"
+        )
+    print(
+        f"wrote {out / 'replay.rrd'} (open with `rerun {out / 'replay.rrd'}`), {out / 'contact_sheet.png'}, "
+        f"{out / 'replay.json'}"
+    )
+    return summary

@@ -29,7 +29,6 @@ from __future__ import annotations
 import csv
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -61,25 +60,18 @@ from hybridnav.eval.stats import bootstrap_ci
 from hybridnav.eval.table import fmt_interval, markdown_table
 from hybridnav.interfaces import require_learned
 from hybridnav.pretrained import seen_worlds, world_of
-from hybridnav.progress import progress
 from hybridnav.registry import names
 from hybridnav.train.local_data import (
     CONTEXT_SIZE,
     HORIZON,
     MAX_DISTANCE,
-    LocalTrainingData,
-    fit_context,
     read_trajectories,
     recording,
     split_trajectories,
 )
-from hybridnav.train.trainer import batches_of, to_device
+from hybridnav.train.temporal_distance import THRESHOLDS, FarClosePairs, far_close_correct, predict, within
 from hybridnav.types import Trajectory
 
-CLOSE_MAX = 10  # close: d in [0, 10]; far: d in (10, 20] or a negative
-FAR_MAX = 20
-FAR_NEGATIVE_PROB = 0.05
-THRESHOLDS = (3, 2, 1)
 COLUMNS = ("far_close", "le3", "le2", "le1")
 HEADERS = {"far_close": "far/close (%)", "le3": "≤3 (%)", "le2": "≤2 (%)", "le1": "≤1 (%)"}
 # Dual-BEV Nav Table I (percent), keyed by registry name.
@@ -90,19 +82,6 @@ PAPER = {
 }
 # Table I's rows, then the later visual models Dual-BEV Nav does not report (no paper figures beside them).
 TABLE1_RANK = ("viking", "gnm", "lbpm", "vint", "nomad")
-# far/close pairs in the per-epoch validation score: the kept epoch is chosen on it, so its sampling error
-# (about 1 point at 80%) has to stay below the gaps between epochs. Table I uses every test pair.
-VAL_PAIRS = 2048
-
-
-def far_close_correct(pred_far: np.ndarray, pred_close: np.ndarray) -> np.ndarray:
-    """Per pair: 1 when the far goal is predicted farther than the close one (ties count as wrong)."""
-    return (np.asarray(pred_far) > np.asarray(pred_close)).astype(np.float64)
-
-
-def within(pred: np.ndarray, label: np.ndarray, k: float) -> np.ndarray:
-    """Per sample: 1 when |d_pred − d_label| ≤ k."""
-    return (np.abs(np.asarray(pred, dtype=np.float64) - np.asarray(label, dtype=np.float64)) <= k).astype(np.float64)
 
 
 def cluster_share(hits: np.ndarray, groups: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
@@ -114,58 +93,6 @@ def cluster_share(hits: np.ndarray, groups: np.ndarray, seed: int = 0) -> tuple[
     rows = np.stack([np.bincount(inverse, weights=hits), np.bincount(inverse).astype(np.float64)], axis=1)
     est, lo, hi = bootstrap_ci(rows, stat=lambda r: r[:, 0].sum() / r[:, 1].sum(), seed=seed)
     return 100.0 * est, 100.0 * lo, 100.0 * hi
-
-
-@dataclass
-class FarClosePairs:
-    """Aligned close/far samples: row i of `close` and row i of `far` share one anchor observation."""
-
-    close: SampleIndex
-    far: SampleIndex
-    close_rows: np.ndarray
-    far_rows: np.ndarray
-
-    @classmethod
-    def build(cls, test: Sequence[Trajectory], seed: int = 0) -> FarClosePairs:
-        common = dict(context_size=CONTEXT_SIZE, horizon=HORIZON)
-        close = SampleIndex(test, max_distance=CLOSE_MAX, negative_prob=0.0, seed=seed, **common)
-        far = SampleIndex(
-            test,
-            min_distance=CLOSE_MAX + 1,
-            max_distance=FAR_MAX,
-            negative_prob=FAR_NEGATIVE_PROB,
-            seed=seed + 1,
-            **common,
-        )
-        key = lambda ix: ix.traj_index * (1 << 32) + ix.time  # noqa: E731 - (trajectory, time) of each anchor
-        shared, close_rows, far_rows = np.intersect1d(key(close), key(far), return_indices=True)
-        if shared.size == 0:
-            raise HybridnavError(
-                "far/close pairs: no test trajectory is long enough for a goal 11+ steps ahead "
-                f"(needs more than {CONTEXT_SIZE + CLOSE_MAX + 1} frames); add longer test data"
-            )
-        return cls(close, far, close_rows, far_rows)
-
-    def groups(self, trajectories: Sequence[Trajectory]) -> np.ndarray:
-        return np.array([recording(trajectories[i].name) for i in self.close.traj_index[self.close_rows]])
-
-
-def predict(
-    model: nn.Module,
-    index: SampleIndex,
-    rows: np.ndarray,
-    device: torch.device,
-    batch_size: int = 64,
-    desc: str = "predict",
-) -> np.ndarray:
-    """model.predict_distance over index samples `rows`, in order, as float64."""
-    context = int(getattr(model, "context_size", CONTEXT_SIZE))
-    out = []
-    with torch.no_grad():
-        for chunk in progress(list(batches_of(rows.tolist(), batch_size)), desc=desc, unit="batch"):
-            batch = to_device(fit_context(index.batch(np.asarray(chunk)), context), device)
-            out.append(model.predict_distance(batch).float().cpu().numpy().reshape(-1))
-    return np.concatenate(out).astype(np.float64) if out else np.zeros(0)
 
 
 def score_model(
@@ -195,23 +122,6 @@ def score_model(
     for k in THRESHOLDS:
         result[f"le{k}"] = cluster_share(within(pred, label, k), groups, seed)
     return result
-
-
-def distance_metrics(model: nn.Module, data: LocalTrainingData, device: torch.device) -> dict[str, float]:
-    """Per-epoch Table I figures on the validation split, for the trainer's curves and its choice of epoch:
-    distance accuracy ≤ 1, 2, 3 over its (sub-sampled) positive samples, and far/close over at most
-    VAL_PAIRS fixed pairs. Never the test split: Table I reads that once, from the chosen epoch."""
-    ids = data.val_ids[~data.val.negative[data.val_ids]]
-    pred = predict(model, data.val, ids, device, desc="validation distance")
-    label = data.val.distance[ids]
-    out = {f"val_le{k}": float(within(pred, label, k).mean()) for k in THRESHOLDS}
-    out["val_mae"] = float(np.mean(np.abs(pred - label)))
-    pairs = FarClosePairs.build(data.val.trajectories)
-    rows = np.random.default_rng(0).permutation(len(pairs.close_rows))[:VAL_PAIRS]
-    pred_close = predict(model, pairs.close, pairs.close_rows[rows], device, desc="validation close goals")
-    pred_far = predict(model, pairs.far, pairs.far_rows[rows], device, desc="validation far goals")
-    out["val_far_close"] = float(far_close_correct(pred_far, pred_close).mean())
-    return out
 
 
 def parse_models(specs: Sequence[str]) -> dict[str, list[Path]]:
@@ -435,4 +345,26 @@ def run_offline(
     # The references read only poses, which every image size shares.
     references = reference_figures(*next(iter(actions.values()))) if actions else {}
     write_tables(rows, Path(out_dir), notes, references, len({recording(t.name) for t in test}))
+    return rows
+
+
+def table_one(
+    data_dir: str | Path,
+    models: Sequence[str],
+    out_dir: str | Path,
+    dataset: str | None = None,
+    device: str = "auto",
+    seed: int = 0,
+    every_recording: bool = False,
+) -> dict[str, dict[str, Any]]:
+    """`hybridnav eval offline`: run_offline on NAME=CKPT specs, refusing an --out that would overwrite the
+    data, and printing the table; returns the rows."""
+    from hybridnav.outputs import check_not_an_input, check_output_dir
+
+    check_output_dir(out_dir)
+    check_not_an_input(out_dir, {"--data": data_dir})
+    rows = run_offline(data_dir, parse_models(models), out_dir, dataset, device, seed, every_recording)
+    out = Path(out_dir)
+    print((out / "table1.md").read_text(encoding="utf-8"))
+    print(f"wrote {out / 'table1.md'}, {out / 'table1.csv'} and {out / 'table1.json'}")
     return rows

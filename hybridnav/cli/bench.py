@@ -45,7 +45,7 @@ def run_planners(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("bench", help="benchmarks (planners)")
     verbs = p.add_subparsers(dest="bench_command", required=True)
     b = verbs.add_parser(

@@ -3,65 +3,32 @@
 from __future__ import annotations
 
 import argparse
-import inspect
-from pathlib import Path
 
 from hybridnav.cli.params import count, count_or_zero, key_value, positive
 from hybridnav.data.bags.topics import topic_keys
 from hybridnav.errors import HybridnavError
-from hybridnav.outputs import check_not_an_input, check_output_dir
-from hybridnav.schema import check_params
 
 
 def run_generate(args: argparse.Namespace) -> int:
-    from hybridnav.data.explore import ExploreConfig
-    from hybridnav.data.generate import GenerateConfig, generate
-    from hybridnav.registry import create, get
+    from hybridnav.data.make_dataset import generate_dataset
 
-    check_output_dir(args.out)
-    params = dict(args.world_param or [])
-    # Names, types and ranges of the world's parameters, before --out is created: `size_m=abc` or `sizem=30`
-    # failed only once the first world was built, and left an empty folder behind.
-    check_params(get("world", args.world), params, where=f"--world-param (world '{args.world}')")
-    if "dt" in inspect.signature(get("world", args.world)).parameters:
-        # Two world steps per 4 Hz record: the worlds' usual 0.1 s does not divide 0.25 s.
-        params.setdefault("dt", ExploreConfig().record_dt / 2)
-    cfg = GenerateConfig(
-        out=Path(args.out),
-        worlds=args.worlds,
-        steps=args.steps,
-        seed=args.seed,
-        trajectories_per_world=args.trajectories_per_world,
-        world=args.world,
-        world_params=params,
-        explore_params=dict(args.explore_param or []),
-    )
-    explore = cfg.explore_config()  # unknown or non-numeric settings: one line, before any world is built
-    if not 0.0 < explore.goal_min <= explore.goal_max:
-        raise HybridnavError(
-            f"--explore-param goal_min={explore.goal_min:g}, goal_max={explore.goal_max:g}: need 0 < goal_min ≤ "
-            "goal_max (metres to the explorer's goals)"
-        )
-    manifest = generate(cfg, lambda ws: create("world", args.world, world_seed=ws, **params))
-    files = sum(len(w["files"]) for w in manifest["worlds"])
-    print(
-        f"wrote {files} trajectories × {args.steps} frames in {args.out} "
-        f"({'complete' if manifest['complete'] else 'incomplete'}); check with `hybridnav data inspect {args.out}`"
+    generate_dataset(
+        args.out,
+        args.worlds,
+        args.steps,
+        args.seed,
+        args.trajectories_per_world,
+        args.world,
+        dict(args.world_param or []),
+        dict(args.explore_param or []),
     )
     return 0
 
 
 def run_routes(args: argparse.Namespace) -> int:
-    from hybridnav.data.map_data import generate_routes
-    from hybridnav.data.map_routes import ROUTES_DIR, RouteConfig
+    from hybridnav.data.make_dataset import generate_map_routes
 
-    cfg = RouteConfig(routes=args.routes, goal_min=args.goal_min, goal_max=args.goal_max)
-    counts = generate_routes(Path(args.data), cfg, args.extra_worlds)
-    print(
-        f"map routes: {counts['driven']} world(s) driven, {counts['kept']} kept from an earlier run, "
-        f"{args.routes} routes each, in {Path(args.data) / ROUTES_DIR}; `hybridnav train gbpm --data {args.data}` "
-        "learns from them"
-    )
+    generate_map_routes(args.data, args.routes, args.extra_worlds, args.goal_min, args.goal_max)
     return 0
 
 
@@ -85,19 +52,13 @@ def run_import_bag(args: argparse.Namespace) -> int:
         return 0
     if not args.bags or args.topics is None or args.out is None:
         raise HybridnavError("import-bag needs BAG..., --topics FILE.toml and --out DIR (see --help)")
-    from hybridnav.data.bags.importer import import_bags
-    from hybridnav.data.bags.topics import load_topics
+    from hybridnav.data.bags.importer import import_bag_files
 
-    topics = load_topics(args.topics)
-    out = check_output_dir(args.out)
-    check_not_an_input(out, {f"bag {b}": b for b in args.bags})
-    for summary in import_bags([Path(b) for b in args.bags], topics, out):
-        print("\n".join(summary.lines()))
-    print(f"check with `hybridnav data inspect {out}`")
+    import_bag_files(args.bags, args.topics, args.out)
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("data", help="generate, inspect and import datasets")
     verbs = p.add_subparsers(dest="verb", required=True)
     g = verbs.add_parser("generate", help="explore worlds and write RECON-format trajectories (resumable)")

@@ -1,60 +1,31 @@
 """`hybridnav eval {offline,run,map,validate,report,keys}`: Table I, closed-loop sweeps, maps against the truth,
 reports, the file reference.
 
-The verbs only parse arguments and print; the work is the harness's Python API in hybridnav.eval
-(run_offline, run_sweep, write_report, experiment_reference), which `hybridnav reproduce` calls the
-same way.
+The verbs only parse arguments; each is one call into the harness's Python API in hybridnav.eval (table_one,
+sweep_command around run_sweep, validate_experiment, run_map_eval, write_report, experiment_reference);
+hybridnav.reproduce calls the same functions for its stages.
 """
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from hybridnav.cli.params import count_or_zero, finite, key_value
 from hybridnav.eval.closed_loop.executors import EXECUTORS
-from hybridnav.outputs import check_not_an_input, check_output_dir
+from hybridnav.outputs import check_output_dir
 
 
 def run_offline(args: argparse.Namespace) -> int:
-    from hybridnav.eval.offline.temporal_distance import parse_models
-    from hybridnav.eval.offline.temporal_distance import run_offline as score
+    from hybridnav.eval.offline.temporal_distance import table_one
 
-    check_output_dir(args.out)
-    check_not_an_input(args.out, {"--data": args.data})
-    score(args.data, parse_models(args.models), args.out, args.dataset, args.device, args.seed, args.every_recording)
-    out = Path(args.out)
-    print((out / "table1.md").read_text(encoding="utf-8"))
-    print(f"wrote {out / 'table1.md'}, {out / 'table1.csv'} and {out / 'table1.json'}")
+    table_one(args.data, args.models, args.out, args.dataset, args.device, args.seed, args.every_recording)
     return 0
 
 
-def sweep_line(summary: dict) -> str:
-    """One line on what a sweep invocation did; the rate only when this invocation ran episodes."""
-    rate = f"; {summary['episodes_per_min']:.2f} episodes/min" if summary["episodes_per_min"] else ""
-    return (
-        f"{summary['ran']} episodes run ({summary['ok']} ok, {summary['failed']} failed), "
-        f"{summary['skipped']} already stored, {summary['total']} in the grid{rate}"
-    )
-
-
-def failed_line(summary: dict, rerun: str) -> str | None:
-    """The line that says a store holds crashed episodes (None when it holds none); `rerun` is the command
-    that runs them again."""
-    if not summary["failed_in_store"]:
-        return None
-    return (
-        f"{summary['failed_in_store']} of {summary['total']} episodes in the store failed "
-        f"({summary['failed']} in this run); their errors are in the report's Failed runs table; "
-        f"{rerun} runs them again"
-    )
-
-
 def run_sweep(args: argparse.Namespace) -> int:
-    from hybridnav.eval.closed_loop.sweep import run_sweep as sweep
+    from hybridnav.eval.closed_loop.sweep import sweep_command
 
-    check_output_dir(args.out)
-    summary = sweep(
+    return sweep_command(
         args.config,
         args.out,
         args.executor,
@@ -64,57 +35,31 @@ def run_sweep(args: argparse.Namespace) -> int:
         args.retry_failed,
         args.restart,
     )
-    print(f"{sweep_line(summary)}; store {summary['store']}")
-    for line in summary["failures"]:
-        print(f"failed: {line}")
-    failed = failed_line(summary, "the same command with --retry-failed")
-    if failed:
-        print(failed)
-        return 1
-    return 0
 
 
 def run_validate(args: argparse.Namespace) -> int:
-    from hybridnav.config import load_toml
-    from hybridnav.eval.closed_loop.experiment import parse_experiment
+    from hybridnav.eval.closed_loop.sweep import validate_experiment
 
-    experiment = parse_experiment(load_toml(args.config), Path(args.config))
-    inputs = experiment.check_inputs()
-    episodes = len(experiment.agents) * len(experiment.scenarios) * len(experiment.seeds)
-    print(
-        f"{args.config}: valid; {len(experiment.agents)} agents × {len(experiment.scenarios)} scenarios × "
-        f"{len(experiment.seeds)} seeds = {episodes} episodes"
-    )
-    from hybridnav.map_checks import constant_map_problem
-
-    for agent, found in inputs.items():
-        for key, prov in found.items():
-            epoch = f", epoch {prov['epoch']}" if prov.get("epoch") is not None else ""
-            sha = prov.get("weights_sha256") or prov.get("sha256")
-            print(f"  {agent} {key}: {prov['path']}" + (f" (sha256 {sha[:12]}{epoch})" if sha else ""))
-            problem = constant_map_problem(prov["path"]) if prov.get("name") == "gbpm" else None
-            if problem:
-                print(f"  warning: {agent} {key}: {problem}")
+    print("\n".join(validate_experiment(args.config)))
     return 0
 
 
 def run_map(args: argparse.Namespace) -> int:
-    from hybridnav.costmap import CostTransform
-    from hybridnav.eval.offline.map_eval import parse_map_models, score_maps, write_map_report
+    from hybridnav.eval.offline.map_eval import run_map_eval
 
-    check_output_dir(args.out)
-    specs = parse_map_models(args.models)
     params = {"size_m": args.size_m, "terrain": args.terrain, **dict(args.world_param or [])}
-    seeds = [args.world_seed + i for i in range(args.worlds)]
-    transform = CostTransform(weight=args.cost_weight, p_lethal=args.p_lethal)
-    out = Path(args.out)
-    rows = score_maps(specs, seeds, args.world, params, args.pairs, transform, args.seed, out / "pictures")
-    setting = (
-        f"{args.world} {params}; routes on cost 1 + {args.cost_weight:g}·(−log p), lethal below p = {args.p_lethal:g}"
+    run_map_eval(
+        args.models,
+        args.out,
+        args.world_seed,
+        args.worlds,
+        args.world,
+        params,
+        args.pairs,
+        args.cost_weight,
+        args.p_lethal,
+        args.seed,
     )
-    path = write_map_report(rows, out, specs, seeds, setting)
-    print(path.read_text(encoding="utf-8"))
-    print(f"wrote {path}, {out / 'map_quality.csv'} and a picture per world in {out / 'pictures'}")
     return 0
 
 
@@ -133,7 +78,7 @@ def run_keys(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("eval", help="offline metrics (Table I), closed-loop sweeps, reports")
     verbs = p.add_subparsers(dest="eval_command", required=True)
 

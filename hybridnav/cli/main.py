@@ -1,8 +1,7 @@
 """Entry point: the sub-command modules' parsers under one root, and user errors as one line.
 
 All argparse code lives in this package; each module registers its verb with register(subparsers)
-and sets a `func(args) -> int | None` default. The root parser rides along in args.parser, so a
-command that runs other commands (`reproduce`) needs no import back into this module.
+and sets a `func(args) -> int | None` default that turns the parsed flags into one library call.
 """
 
 from __future__ import annotations
@@ -31,7 +30,6 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     for module in COMMANDS:
         module.register(sub)
-    parser.set_defaults(parser=parser)
     return parser
 
 

@@ -1,31 +1,18 @@
 """`hybridnav replay RECORDING... --models NAME=CKPT... --out DIR`: each local model, open loop, over recordings.
 
-The verb only parses and prints; the pipeline is hybridnav.eval.offline.replay (docs/data.md shows what it writes).
+The verb only parses; the pipeline is hybridnav.eval.offline.replay (docs/data.md shows what it writes).
 """
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from hybridnav.cli.params import count, count_or_zero
-from hybridnav.outputs import check_output_dir
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from hybridnav.eval.offline.replay import ReplaySettings, replay
-    from hybridnav.eval.offline.temporal_distance import parse_models
+    from hybridnav.eval.offline.replay import ReplaySettings, replay_command
 
-    check_output_dir(args.out)
-    overhead = gbpm = None
-    if args.overhead is not None:
-        from hybridnav.cli.gbpm import load_overhead
-
-        overhead = load_overhead(Path(args.overhead), None, None, None)
-    if args.gbpm is not None:
-        from hybridnav.models.gbpm import GBPMGlobalModel
-
-        gbpm = GBPMGlobalModel(checkpoint=args.gbpm, device=args.device)
     settings = ReplaySettings(
         selector=args.selector,
         goal_steps=args.goal_steps,
@@ -36,18 +23,7 @@ def run_replay(args: argparse.Namespace) -> int:
         device=args.device,
         seed=args.seed,
     )
-    summary = replay(args.recordings, parse_models(args.models), args.out, settings, overhead, gbpm)
-    out = Path(args.out)
-    print(f"{summary['frames']} frames replayed in {summary['seconds']:.1f} s (selector {summary['selector']})")
-    for label, row in summary["models"].items():
-        print(
-            f"  {label}: ADE {row['ade_m']:.2f} m, FDE {row['fde_m']:.2f} m, best of K ADE {row['best_ade_m']:.2f} m "
-            "against the recorded future"
-        )
-    print(
-        f"wrote {out / 'replay.rrd'} (open with `rerun {out / 'replay.rrd'}`), {out / 'contact_sheet.png'}, "
-        f"{out / 'replay.json'}"
-    )
+    replay_command(args.recordings, args.models, args.out, settings, args.overhead, args.gbpm)
     return 0
 
 

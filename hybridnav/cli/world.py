@@ -1,113 +1,23 @@
-"""`hybridnav world render`: look at a generated world (front RGB, depth, overhead map, cost grid, hazards)."""
+"""`hybridnav world render`: look at a generated world (front RGB, depth, overhead map, cost grid, hazards).
+
+The work is hybridnav.eval.report.world_views.render_world; this module only parses the flags.
+"""
 
 from __future__ import annotations
 
 import argparse
-import math
-from pathlib import Path
-
-import cv2
-import numpy as np
 
 from hybridnav.cli.params import count, positive
-from hybridnav.errors import HybridnavError
-from hybridnav.outputs import check_output_dir
-
-DEPTH_VIEW_MAX_M = 30.0
-# Hazard codes (hybridnav.sim.rough) as BGR: none, tall grass / reeds, deep mud / water, steep slope / ditch edge.
-HAZARD_BGR = np.array([[40, 40, 40], [60, 200, 230], [200, 90, 30], [40, 40, 230]], dtype=np.uint8)
-HAZARD_VIEW_M = 5.0  # how far from a hazard the hazard views stand
-
-
-def depth_to_color(depth: np.ndarray) -> np.ndarray:
-    """Colour-mapped BGR view of metric depth: near is warm, far is cool, sky is black."""
-    finite = np.isfinite(depth)
-    scaled = np.clip(np.log1p(np.where(finite, depth, 0.0)) / np.log1p(DEPTH_VIEW_MAX_M), 0.0, 1.0)
-    bgr = cv2.applyColorMap((255 * (1.0 - scaled)).astype(np.uint8), cv2.COLORMAP_TURBO)
-    bgr[~finite] = 0
-    return bgr
-
-
-def _write(path: Path, image_bgr: np.ndarray) -> None:
-    if not cv2.imwrite(str(path), image_bgr):
-        raise HybridnavError(f"{path}: could not write the image; check that --out is a writable directory")
-
-
-def _hazard_views(world: object, hazard: object) -> np.ndarray | None:
-    """Front RGB beside depth, one row per hazard code found, each seen from HAZARD_VIEW_M away.
-
-    A random start rarely faces a hazard, so these views are what shows how reeds, deep mud
-    and ditches look to the camera; returns None when no hazard has a free viewpoint.
-    """
-    rng = np.random.default_rng(0)
-    rows = []
-    for code in (1, 2, 3):
-        cells = np.argwhere(hazard.data == code)
-        for i in rng.permutation(len(cells))[:300]:
-            target = hazard.pixel_to_world(cells[i])
-            bearing = rng.uniform(-math.pi, math.pi)
-            start = target + HAZARD_VIEW_M * np.array([math.cos(bearing), math.sin(bearing)])
-            line = start + np.linspace(0.0, 1.0, 20)[:, None] * (target - start)
-            if world.is_free(start[None])[0] and world.layout.clearance(line).min() > 0.3:
-                obs, _ = world.reset(options={"start": (start[0], start[1], bearing + math.pi)})
-                rows.append(np.hstack([cv2.cvtColor(obs.rgb, cv2.COLOR_RGB2BGR), depth_to_color(obs.depth)]))
-                break
-    return np.vstack(rows) if rows else None
 
 
 def run(args: argparse.Namespace) -> int:
-    from hybridnav.data.raster_io import write_raster_png
-    from hybridnav.sim.world import MujocoOutdoorWorld
+    from hybridnav.eval.report.world_views import render_world
 
-    out = check_output_dir(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    world = MujocoOutdoorWorld(
-        world_seed=args.seed,
-        size_m=args.size,
-        overhead_resolution=args.resolution,
-        image_width=args.width,
-        image_height=args.height,
-        terrain=args.terrain,
-    )
-    try:
-        obs, info = world.reset(seed=args.seed)
-        overhead = world.overhead_map()
-        cost = world.cost_grid()
-        hazard = world.hazard_grid()
-        views = _hazard_views(world, hazard) if args.terrain != "flat" else None
-    finally:
-        world.close()
-    paths = {
-        "front_rgb": out / "front_rgb.png",
-        "depth": out / "depth.png",
-        "depth_npy": out / "depth.npy",
-        "overhead": out / "overhead.png",
-        "overhead_grid": out / "overhead.json",
-        "cost_grid": out / "cost_grid.png",
-        "hazard_grid": out / "hazard_grid.png",
-    }
-    if views is not None:
-        paths["hazard_views"] = out / "hazard_views.png"
-        _write(paths["hazard_views"], views)
-    _write(paths["front_rgb"], cv2.cvtColor(obs.rgb, cv2.COLOR_RGB2BGR))
-    _write(paths["depth"], depth_to_color(obs.depth))
-    np.save(paths["depth_npy"], obs.depth)
-    # The JSON sidecar places the map in the world, so `hybridnav gbpm predict overhead.png` needs no grid flags.
-    write_raster_png(paths["overhead"], overhead, {"world_seed": args.seed, "size_m": args.size})
-    _write(paths["cost_grid"], cv2.applyColorMap((255 * cost.data).astype(np.uint8), cv2.COLORMAP_INFERNO))
-    _write(paths["hazard_grid"], HAZARD_BGR[hazard.data])
-    x, y, yaw = info["true_pose"]
-    print(
-        f"world seed {args.seed} ({args.terrain}): {args.size:g} m, robot at ({x:.1f}, {y:.1f}) "
-        f"yaw {np.degrees(yaw):.0f} deg on {info['terrain']}; overhead {overhead.shape[1]}x{overhead.shape[0]} px "
-        f"at {overhead.resolution} m/px"
-    )
-    for name, path in paths.items():
-        print(f"{name:10s} {path}")
+    render_world(args.out, args.seed, args.size, args.resolution, args.width, args.height, args.terrain)
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("world", help="simulated world tools")
     verbs = p.add_subparsers(dest="verb", required=True)
     r = verbs.add_parser("render", help="write front RGB, depth, overhead map, cost and hazard grids as PNG files")

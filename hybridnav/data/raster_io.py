@@ -76,7 +76,7 @@ def _refuse_by_header(path: Path) -> None:
             with Image.open(path) as image:
                 w, h = image.size
     except Image.DecompressionBombError:  # Pillow's own limit, far above ours: certainly too large
-        raise HybridnavError(_size_line(path, f"over {Image.MAX_IMAGE_PIXELS * 2:,} px by its header")) from None
+        raise HybridnavError(_size_line(path, f"over {(Image.MAX_IMAGE_PIXELS or 0) * 2:,} px by its header")) from None
     except (OSError, ValueError):
         return
     if w * h > MAX_IMAGE_PIXELS:
@@ -109,3 +109,28 @@ def write_raster_png(path: Path, raster: RasterMap, extra: dict[str, Any]) -> No
     atomic_write(path, lambda tmp: tmp.write_bytes(buf.tobytes()))
     text = json.dumps({**raster_meta(raster), **extra}, indent=1)
     atomic_write(path.with_suffix(".json"), lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def load_overhead(path: Path, resolution: float | None, x_min: float | None, y_max: float | None) -> RasterMap:
+    """The image as RGB uint8 on its grid: explicit flags win, else the sidecar PATH.json."""
+    if not path.is_file():
+        raise HybridnavError(f"{path}: no such file; pass an overhead image (PNG/JPEG)")
+    rgb = read_rgb(path)
+    flags = (resolution, x_min, y_max)
+    sidecar = path.with_suffix(".json")
+    if all(v is not None for v in flags):
+        if not resolution > 0:  # type: ignore[operator]
+            raise HybridnavError(f"--resolution must be > 0 metres per pixel, got {resolution}")
+        georef = read_grid_json(sidecar)[4] if sidecar.is_file() else None
+        return RasterMap(rgb, float(resolution), float(x_min), float(y_max), georef)  # type: ignore[arg-type]
+    if any(v is not None for v in flags):
+        raise HybridnavError(
+            f"--resolution, --x-min and --y-max go together; pass all three, or none to use {sidecar.name}"
+        )
+    if not sidecar.is_file():
+        raise HybridnavError(
+            f"{path}: no georeference; put {sidecar.name} beside it (resolution, x_min, y_max) "
+            "or pass --resolution, --x-min and --y-max"
+        )
+    _, res, x0, y1, georef = read_grid_json(sidecar)
+    return RasterMap(rgb, res, x0, y1, georef)

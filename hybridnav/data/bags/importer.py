@@ -109,3 +109,19 @@ def import_bag(bag: Path, topics: TopicsFile, out: Path) -> BagSummary:
         short_dropped=good - kept,
         camera_pose=pose_source,
     )
+
+
+def import_bag_files(bags: Sequence[str | Path], topics: str | Path, out: str | Path) -> list[BagSummary]:
+    """`hybridnav data import-bag`: every bag into `out` with the topics file's settings, refusing an `out` that
+    would overwrite a bag; prints each bag's summary."""
+    from hybridnav.data.bags.topics import load_topics
+    from hybridnav.outputs import check_not_an_input, check_output_dir
+
+    settings = load_topics(topics)
+    folder = check_output_dir(out)
+    check_not_an_input(folder, {f"bag {b}": b for b in bags})
+    summaries = import_bags([Path(b) for b in bags], settings, folder)
+    for summary in summaries:
+        print("\n".join(summary.lines()))
+    print(f"check with `hybridnav data inspect {folder}`")
+    return summaries

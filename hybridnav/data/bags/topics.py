@@ -67,7 +67,8 @@ class TopicsFile:
                 f"camera_to_robot has {len(self.camera_to_robot)} numbers, expected 16 (a 4x4 transform row by "
                 "row), e.g. [0, 0, 1, 0.45, -1, 0, 0, 0, 0, -1, 0, 0.95, 0, 0, 0, 1] for RECON's camera"
             )
-        problem = None if self.camera_to_robot is None else rigid_transform_problem(self.transform())
+        transform = self.transform()
+        problem = None if transform is None else rigid_transform_problem(transform)
         if problem:
             raise HybridnavError(
                 f"camera_to_robot is not a rigid transform: {problem}; give the camera's rotation and position, "
