@@ -2,7 +2,7 @@
 
 Every model named, plus two fixed rows: `ground-truth` (the sanity row, which must score 1.0) and a constant
 0.5 map (the reference a map that learned nothing scores). Each world is built once and every model predicts
-on its overhead image; the metrics are hybridnav.eval.map_quality's. Writes map_quality.md (the table, with
+on its overhead image; the metrics are hybridnav.eval.offline.map_quality's. Writes map_quality.md (the table, with
 each checkpoint's provenance and the worlds), map_quality.csv (one row per model and world), and a PNG per
 world with the overhead image, the truth and each model's map side by side.
 """
@@ -19,7 +19,7 @@ import numpy as np
 
 from hybridnav.costmap import CostTransform, cost_to_probability
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.map_quality import (
+from hybridnav.eval.offline.map_quality import (
     auroc_between,
     calibration_error,
     class_scores,
@@ -27,9 +27,9 @@ from hybridnav.eval.map_quality import (
     route_scores,
     spread,
 )
+from hybridnav.eval.offline.truth_classes import TRAVERSABLE_CLASSES, world_terrain_classes
 from hybridnav.eval.provenance import checkpoint_provenance, provenance_line
 from hybridnav.eval.table import markdown_table
-from hybridnav.eval.truth_classes import TRAVERSABLE_CLASSES, world_terrain_classes
 from hybridnav.interfaces import GlobalModel, PrivilegedObserver
 from hybridnav.models.constant import ConstantGlobalModel
 from hybridnav.progress import bar
@@ -137,7 +137,7 @@ def score_maps(
             maps.update({label: _predict(m, w) for label, m in models.items()})
             rows.extend(score_world(label, prob, w, pair_list, transform, ws) for label, prob in maps.items())
             if pictures is not None:
-                from hybridnav.eval.map_pictures import write_map_picture
+                from hybridnav.eval.report.map_pictures import write_map_picture
 
                 write_map_picture(pictures / f"world{ws:06d}.png", w, maps)
         finally:
@@ -231,4 +231,34 @@ def write_map_report(
             lines.append(f"- {spec.label}: the registered global model `{spec.name}` (no weights)")
     path = out / "map_quality.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def run_map_eval(
+    models: list[str],
+    out: str | Path,
+    world_seed: int = 970000,
+    worlds: int = 5,
+    world: str = "mujoco-outdoor",
+    world_params: dict[str, Any] | None = None,
+    pairs: int = 50,
+    cost_weight: float = 1.0,
+    p_lethal: float = 0.05,
+    seed: int = 0,
+) -> Path:
+    """`hybridnav eval map`: every model in `models` (LABEL=CKPT or NAME) on `worlds` worlds from `world_seed`,
+    with the table, the CSV and a picture per world written into `out`; returns map_quality.md."""
+    from hybridnav.outputs import check_output_dir
+
+    check_output_dir(out)
+    specs = parse_map_models(models)
+    params = dict(world_params or {})
+    seeds = [world_seed + i for i in range(worlds)]
+    transform = CostTransform(weight=cost_weight, p_lethal=p_lethal)
+    out = Path(out)
+    rows = score_maps(specs, seeds, world, params, pairs, transform, seed, out / "pictures")
+    setting = f"{world} {params}; routes on cost 1 + {cost_weight:g}·(−log p), lethal below p = {p_lethal:g}"
+    path = write_map_report(rows, out, specs, seeds, setting)
+    print(path.read_text(encoding="utf-8"))
+    print(f"wrote {path}, {out / 'map_quality.csv'} and a picture per world in {out / 'pictures'}")
     return path
