@@ -104,7 +104,8 @@ def cost_from_true_cost(cost_grid: RasterMap, transform: CostTransform | None = 
 def cells_to_lethal(lethal: np.ndarray) -> np.ndarray:
     """Cells from each cell centre to the nearest lethal cell centre, exact Euclidean (inf when none is lethal).
 
-    The one distance transform of planning and of the episodes' difficulty, so both measure clearance alike.
+    The one distance transform of planning, of the episodes' difficulty and of map quality's route pairs, so all
+    measure clearance alike.
     (The rough world's own free-space test, hybridnav.sim.rough.lethal_distance, keeps its 5×5-mask transform:
     it decides where generated episodes start, and changing it would move every generated world's starts.)"""
     return exact_distance((~lethal).astype(np.uint8))  # bit-repeatable, unlike OpenCV's exact mode

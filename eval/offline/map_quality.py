@@ -21,8 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridnav.costmap import CostTransform, inflate
-from hybridnav.distance import exact_distance
+from hybridnav.costmap import CostTransform, cells_to_lethal, inflate
 from hybridnav.eval.offline.truth_classes import CLASS_NAMES, TRAVERSABLE_CLASSES, TerrainClass
 from hybridnav.models.gbpm import coverage_auroc
 from hybridnav.nav.config import StackConfig
@@ -90,8 +89,7 @@ def route_pairs(
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """`n` start/goal pairs ROUTE_MIN_M–ROUTE_MAX_M apart, on cells farther than the robot's radius from any
     truly untraversable cell (where the robot's centre can be)."""
-    untraversable = (~np.isin(classes.data, TRAVERSABLE_CLASSES)).astype(np.uint8)
-    clearance = exact_distance(1 - untraversable) * classes.resolution
+    clearance = cells_to_lethal(~np.isin(classes.data, TRAVERSABLE_CLASSES)) * classes.resolution
     free = np.argwhere(clearance > robot_radius + classes.resolution)
     pairs: list[tuple[np.ndarray, np.ndarray]] = []
     for _ in range(200 * n):
