@@ -10,6 +10,9 @@ Loss: α·1e-2·MSE(distance) + (1−α)·masked MSE(actions), α = 0.5, actions
 metric waypoint spacing (0.25 m), as GNM normalises them. Only the input size differs from the
 published configs (128×96 instead of 85×64), as the Dual-BEV paper did for all models.
 
+`encoder = "convnet"` swaps both MobileNetV2s for hybridnav.models.convnet's plain CNN, as wide at its output
+(last_channel): the cpu profile's choice, because at its sizes MobileNetV2 never learned to steer.
+
 GNM is deterministic and always needs a goal image: it has no exploration mode and predicts no
 GNSS offset. `propose` therefore returns ONE candidate whatever K is (K copies would pretend a
 choice the selector does not have), its gnss_offset is NaN (not predicted), and goal=None raises.
@@ -27,16 +30,17 @@ from torch import nn
 from hybridnav.data.batch import gather
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
+from hybridnav.models.convnet import image_encoder
 from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import (
     DistanceHead,
     DistanceMean,
     DistanceStd,
+    HeadingWeight,
     actions_from_raw,
     check_frames,
-    masked_mse,
     propose_frames,
-    waypoint_targets,
+    waypoint_loss,
 )
 from hybridnav.models.mobilenet import MobileNetEncoder
 from hybridnav.schema import Count, Fraction, ImageSize, Positive, Range, WidthMult, checked, constructor_kwargs
@@ -62,16 +66,22 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
         waypoint_spacing: Positive = 0.25,
         image_width: ImageSize = 128,
         image_height: ImageSize = 96,
+        encoder: str = "published",
+        heading_weight: HeadingWeight = 1.0,
     ) -> None:
         super().__init__()
         self._config = constructor_kwargs(locals())
         self.context_size = context_size
         self.horizon = horizon
-        self.alpha, self.distance_weight = alpha, distance_weight
+        self.alpha, self.distance_weight, self.heading_weight = alpha, distance_weight, heading_weight
         self.waypoint_spacing = waypoint_spacing
         self.image_width, self.image_height = image_width, image_height
-        self.obs_encoder = MobileNetEncoder(context_size + 1, width_mult, last_channel)
-        self.goal_encoder = MobileNetEncoder(context_size + 2, width_mult, last_channel)
+        self.obs_encoder, self.goal_encoder = (
+            image_encoder(
+                "gnm", encoder, lambda k: MobileNetEncoder(k, width_mult, last_channel), n, width_mult, last_channel
+            )
+            for n in (context_size + 1, context_size + 2)
+        )
         self.compress_obs = nn.Sequential(nn.Linear(self.obs_encoder.out_dim, obs_encoding_size), nn.ReLU())
         self.compress_goal = nn.Sequential(
             nn.Linear(self.goal_encoder.out_dim, goal_encoding_size),
@@ -115,8 +125,8 @@ class GNM(ExportableModule, nn.Module, LearnedLocalModel):
     def loss(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
         distance, actions = self(*self._inputs(batch))
         dist_loss = F.mse_loss(distance, batch["distance"].float())
-        action_loss = masked_mse(
-            actions, waypoint_targets(batch["waypoints"], self.waypoint_spacing), batch["action_mask"].float()
+        action_loss = waypoint_loss(
+            actions, batch["waypoints"], self.waypoint_spacing, batch["action_mask"].float(), self.heading_weight
         )
         loss = self.alpha * self.distance_weight * dist_loss + (1.0 - self.alpha) * action_loss
         return loss, {"distance_mse": float(dist_loss.detach()), "action_mse": float(action_loss.detach())}

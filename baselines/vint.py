@@ -13,7 +13,8 @@ Architecture:
 Loss: GNM's, α·w·MSE(distance) + (1 − α)·masked MSE(actions), α = 0.5, w = 1e-2, actions in units of the
 waypoint spacing. The trunk is the project's own EfficientNet (hybridnav.models.efficientnet), trained from
 scratch on this project's data, where the published model is pretrained on a large multi-robot data set;
-the Dual-BEV paper's 128×96 input replaces the published 85×64, as for GNM.
+the Dual-BEV paper's 128×96 input replaces the published 85×64, as for GNM. `encoder = "convnet"` swaps both
+EfficientNets for hybridnav.models.convnet's plain CNN, as GNM's does (the cpu profile's choice).
 
 ViNT's deployed exploration uses an image-diffusion subgoal generator, which is not reproduced here: like
 GNM, this ViNT is a goal-image model. `propose` returns ONE deterministic candidate whatever K is, its
@@ -38,15 +39,16 @@ from torch import nn
 from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import LearnedLocalModel
 from hybridnav.lru import LRUCache
-from hybridnav.models.efficientnet import EfficientNetEncoder
+from hybridnav.models.convnet import image_encoder
+from hybridnav.models.efficientnet import EfficientNetEncoder, round_channels
 from hybridnav.models.export import ExportableModule
 from hybridnav.models.heads import (
     DistanceHead,
     DistanceMean,
     DistanceStd,
+    HeadingWeight,
     actions_from_raw,
-    masked_mse,
-    waypoint_targets,
+    waypoint_loss,
 )
 from hybridnav.models.tokens import (
     DepthMult,
@@ -99,16 +101,27 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
         image_width: ImageSize = 128,
         image_height: ImageSize = 96,
         cache_size: NonNegativeInt = 16,
+        encoder: str = "published",
+        heading_weight: HeadingWeight = 1.0,
     ) -> None:
         super().__init__()
         self._config = constructor_kwargs(locals())
         self.token_cache: LRUCache[Hashable, torch.Tensor] = LRUCache(cache_size)
         self.context_size, self.horizon = context_size, horizon
-        self.alpha, self.distance_weight = alpha, distance_weight
+        self.alpha, self.distance_weight, self.heading_weight = alpha, distance_weight, heading_weight
         self.waypoint_spacing = waypoint_spacing
         self.image_width, self.image_height = image_width, image_height
-        self.obs_encoder = EfficientNetEncoder(1, width_mult, depth_mult, head_channels)
-        self.goal_encoder = EfficientNetEncoder(2, width_mult, depth_mult, head_channels)  # current + goal
+        self.obs_encoder, self.goal_encoder = (  # one frame; the current frame and the goal stacked
+            image_encoder(
+                "vint",
+                encoder,
+                lambda k: EfficientNetEncoder(k, width_mult, depth_mult, head_channels),
+                n,
+                width_mult,
+                round_channels(head_channels, width_mult),
+            )
+            for n in (1, 2)
+        )
         self.compress_obs = nn.Linear(self.obs_encoder.out_dim, encoding_size)
         self.compress_goal = nn.Linear(self.goal_encoder.out_dim, encoding_size)
         tokens = context_size + 2
@@ -162,8 +175,8 @@ class ViNT(ExportableModule, nn.Module, LearnedLocalModel):
     def loss(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
         distance, actions = self._forward_batch(batch)
         dist_loss = F.mse_loss(distance, batch["distance"].float())
-        action_loss = masked_mse(
-            actions, waypoint_targets(batch["waypoints"], self.waypoint_spacing), batch["action_mask"].float()
+        action_loss = waypoint_loss(
+            actions, batch["waypoints"], self.waypoint_spacing, batch["action_mask"].float(), self.heading_weight
         )
         loss = self.alpha * self.distance_weight * dist_loss + (1.0 - self.alpha) * action_loss
         return loss, {"distance_mse": float(dist_loss.detach()), "action_mse": float(action_loss.detach())}

@@ -52,6 +52,25 @@ def waypoint_targets(waypoints: torch.Tensor, spacing: float) -> torch.Tensor:
     return torch.cat([waypoints[..., :2] / spacing, waypoints[..., 2:]], dim=-1)
 
 
+HeadingWeight = Annotated[
+    float, Range(ge=0.0, le=10.0, why="weight of the (cos, sin) heading terms in the action loss; 1 as published")
+]
+
+
+def waypoint_loss(
+    actions: torch.Tensor, waypoints: torch.Tensor, spacing: float, mask: torch.Tensor, heading_weight: float = 1.0
+) -> torch.Tensor:
+    """GNM's masked action MSE over (x, y, cos, sin) in spacing units, its heading terms weighted.
+
+    heading_weight 1 is the published loss. The cpu profile sets 0: with the headings in the loss, the heads
+    of GNM and ViNT stayed on the average straight path for more epochs than the profile trains, where the
+    positions alone learned to turn (docs/reproducing.md, "Why the heads learn only the mean"). Nothing
+    downstream reads a candidate's heading: the trackers follow its positions."""
+    weights = torch.tensor([1.0, 1.0, heading_weight, heading_weight], dtype=actions.dtype, device=actions.device)
+    per_sample = ((actions - waypoint_targets(waypoints, spacing)).pow(2) * weights).flatten(1).mean(dim=1)
+    return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
+
+
 def check_frames(frames: torch.Tensor, width: int, height: int, who: str) -> None:
     """Fail with the fix when images are not (N, 3, height, width) float, e.g. unresized RECON frames."""
     if frames.ndim != 4 or frames.shape[1] != 3 or tuple(frames.shape[2:]) != (height, width):

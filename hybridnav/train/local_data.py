@@ -155,6 +155,7 @@ class LocalTrainingData:
         self.train, self.val = train, val
         self.model_context = model_context
         self.neighbour_run = neighbour_run
+        self.action_distances: tuple[int, int] | None = None  # None: the SampleIndex defaults
         self.train_ids = subsample(len(train), max_train_samples)
         self.val_ids = subsample(len(val), max_val_samples)
         if len(self.train_ids) < 2 or len(self.val_ids) < 1:
@@ -165,14 +166,26 @@ class LocalTrainingData:
 
     @classmethod
     def from_trajectories(
-        cls, train: list[Trajectory], val: list[Trajectory], seed: int = 0, horizon: int = HORIZON, **kwargs: Any
+        cls,
+        train: list[Trajectory],
+        val: list[Trajectory],
+        seed: int = 0,
+        horizon: int = HORIZON,
+        action_distances: tuple[int, int] | None = None,
+        **kwargs: Any,
     ) -> LocalTrainingData:
         """Samples with waypoint labels `horizon` steps long (the model's own; Table I scores distance only,
         on HORIZON-step samples, so models of any horizon share its pairs). The training goals are drawn
         with the training seed; the validation goals with a fixed one, so every seed is scored on the same
-        samples."""
-        index = dict(context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=horizon)
-        return cls(SampleIndex(train, seed=seed, **index), SampleIndex(val, seed=VAL_SEED, **index), **kwargs)
+        samples. action_distances (lo, hi): actions are supervised for goals lo < d < hi steps ahead; None is
+        GNM's published 2 < d < 10."""
+        index: dict[str, Any] = dict(context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=horizon)
+        supervised = None if action_distances is None else (int(action_distances[0]), int(action_distances[1]))
+        if supervised is not None:
+            index.update(min_action_distance=supervised[0], max_action_distance=supervised[1])
+        data = cls(SampleIndex(train, seed=seed, **index), SampleIndex(val, seed=VAL_SEED, **index), **kwargs)
+        data.action_distances = supervised
+        return data
 
     def _batch(self, index: SampleIndex, ids: np.ndarray) -> dict[str, torch.Tensor]:
         return fit_context(index.batch(ids), self.model_context)
@@ -185,7 +198,10 @@ class LocalTrainingData:
     def sampling(self) -> dict[str, Any]:
         """What, besides the optimiser settings, fixes the batch order: a resume must keep it. The
         default (i.i.d. samples) is left out, so runs saved before the option existed still resume."""
-        return {} if self.neighbour_run == 1 else {"neighbour_run": self.neighbour_run}
+        out: dict[str, Any] = {} if self.neighbour_run == 1 else {"neighbour_run": self.neighbour_run}
+        if self.action_distances is not None:
+            out["action_distances"] = list(self.action_distances)
+        return out
 
     def train_batches(self, epoch: int, batch_size: int, seed: int) -> Iterator[dict[str, torch.Tensor]]:
         """Shuffled per (seed, epoch). With neighbour_run = n, runs of n consecutive samples (same

@@ -170,8 +170,24 @@ _CPU_DISTANCE = {"distance_weight": 0.1, "distance_mean": 10.0, "distance_std": 
 # makes α·w = 0.5 on the same normalised head: on tests/test_vint_nomad.py's toy drives α·w = 0.05 left its
 # distance unlearnt in two seeds of three and 0.5 learnt it in every seed tried. Both train the profile's 5 epochs.
 _CPU_TOKEN = {**_CPU_SIZES, "depth_mult": 0.5, "head_channels": 512, "encoding_size": 128}
+# GNM and ViNT: what made their action heads turn (docs/reproducing.md, "Why the heads learn only the mean").
+# - the plain CNN encoder (hybridnav.models.convnet) at width 1 in place of MobileNetV2 / EfficientNet-B0, which
+#   at these sizes and this much data learned speed but never the comparison of the two views;
+# - the published distance weight (0.01, on the normalised head): at 0.1 the distance loss, in steps², was five
+#   times the action loss and the turn came later than the profile's epochs;
+# - no heading terms in the action loss (heading_weight 0): with them the positions turned later too;
+# - actions supervised for every goal 3–20 steps ahead (action_distances), not only 3–9, and i.i.d. batches.
+_CPU_STEERING = {
+    "encoder": "convnet",
+    "width_mult": 1.0,
+    "distance_weight": 0.01,
+    "distance_mean": 10.0,
+    "distance_std": 5.0,
+    "heading_weight": 0.0,
+}
+_CPU_STEERING_DATA = {"action_distances": (2, 21), "neighbour_run": 1}
 _CPU_TOKEN_MODELS = {
-    "vint": {**_CPU_TOKEN, **_CPU_DISTANCE},
+    "vint": {**_CPU_TOKEN, **_CPU_STEERING, "head_channels": 256},
     "nomad": {
         **_CPU_TOKEN,
         "distance_weight": 5000.0,
@@ -195,7 +211,7 @@ PROFILES["cpu"] = Profile(
     models={
         "gnm": {
             **_CPU_SIZES,
-            **_CPU_DISTANCE,
+            **_CPU_STEERING,
             "last_channel": 256,
             "obs_encoding_size": 128,
             "goal_encoding_size": 128,
@@ -225,8 +241,8 @@ PROFILES["cpu"] = Profile(
         "gbpm": {"base_width": 8, "depth": 4},
         **_CPU_TOKEN_MODELS,
     },
-    model_epochs={"gnm": 7, "viking": 7, "lbpm": 5, "gbpm": 25},
-    data={"gbpm": {"tile": 96, "tiles_per_epoch": 640}},
+    model_epochs={"gnm": 7, "viking": 7, "lbpm": 5, "gbpm": 25, "vint": 7},
+    data={"gbpm": {"tile": 96, "tiles_per_epoch": 640}, "gnm": _CPU_STEERING_DATA, "vint": _CPU_STEERING_DATA},
 )
 
 

@@ -111,6 +111,8 @@ def local_model_and_data(
     if "camera" in parameters:
         kwargs["camera"] = common_camera(trajectories, data).to_dict()
     network = create("local_model", model, **kwargs)
+    sampling = profile.data_kwargs(model)  # action_distances, neighbour_run
+    profile_run = int(sampling.pop("neighbour_run", profile.neighbour_run))
     training_data = LocalTrainingData.from_trajectories(
         split.train,
         split.val,
@@ -119,7 +121,8 @@ def local_model_and_data(
         horizon=int(getattr(network, "horizon", HORIZON)),
         max_train_samples=profile.max_train_samples,
         max_val_samples=profile.max_val_samples,
-        neighbour_run=profile.neighbour_run if neighbour_run is None else neighbour_run,
+        neighbour_run=profile_run if neighbour_run is None else neighbour_run,
+        **sampling,
     )
     return network, training_data
 
