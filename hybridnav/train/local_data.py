@@ -138,6 +138,24 @@ def fit_context(batch: dict[str, Any], context_size: int) -> dict[str, Any]:
     return {**batch, "context_idx": ctx[:, ctx.shape[1] - context_size :]}
 
 
+def mirrored(batch: dict[str, Any]) -> dict[str, Any]:
+    """The batch seen in a mirror: images and depth flipped left-right, and every label's sideways part negated
+    (the waypoints' y and heading sine, the GNSS offset's y).
+
+    Why: a robot that turns left past a tree could as well have turned right past its mirror image, so the
+    flip doubles the turns a model sees and takes away any left-right bias of 40 minutes of driving. It is
+    exact for a camera centred on the robot's axis, as the simulator's is. The probes that first made the
+    action heads turn all trained with it (docs/reproducing.md, "Why the heads learn only the mean")."""
+    out = dict(batch)
+    out["frames"] = batch["frames"].flip(-1)
+    if "depth" in batch:
+        out["depth"] = batch["depth"].flip(-1)
+    sideways = torch.tensor([1.0, -1.0, 1.0, -1.0], dtype=batch["waypoints"].dtype)
+    out["waypoints"] = batch["waypoints"] * sideways
+    out["gnss_offset"] = batch["gnss_offset"] * sideways[:2].to(batch["gnss_offset"].dtype)
+    return out
+
+
 class LocalTrainingData:
     """Train and validation SampleIndexes; shuffled per (epoch, seed), validation in a fixed order."""
 
@@ -149,12 +167,14 @@ class LocalTrainingData:
         max_train_samples: int | None = None,
         max_val_samples: int | None = None,
         neighbour_run: int = 1,
+        mirror: bool = False,
     ) -> None:
         if neighbour_run < 1:
             raise HybridnavError(f"--neighbour-run must be ≥ 1 (1 shuffles single samples), got {neighbour_run}")
         self.train, self.val = train, val
         self.model_context = model_context
         self.neighbour_run = neighbour_run
+        self.mirror = mirror
         self.action_distances: tuple[int, int] | None = None  # None: the SampleIndex defaults
         self.train_ids = subsample(len(train), max_train_samples)
         self.val_ids = subsample(len(val), max_val_samples)
@@ -201,6 +221,8 @@ class LocalTrainingData:
         out: dict[str, Any] = {} if self.neighbour_run == 1 else {"neighbour_run": self.neighbour_run}
         if self.action_distances is not None:
             out["action_distances"] = list(self.action_distances)
+        if self.mirror:
+            out["mirror"] = True
         return out
 
     def train_batches(self, epoch: int, batch_size: int, seed: int) -> Iterator[dict[str, torch.Tensor]]:
@@ -216,9 +238,11 @@ class LocalTrainingData:
                 self.train_ids, np.arange(self.neighbour_run, len(self.train_ids), self.neighbour_run)
             )
             order = np.concatenate([runs[i] for i in rng.permutation(len(runs))])
-        for chunk in batches_of(order.tolist(), batch_size):
+        flips = rng.random(len(order) // batch_size + 1) < 0.5 if self.mirror else None
+        for n, chunk in enumerate(batches_of(order.tolist(), batch_size)):
             if len(chunk) >= 2:
-                yield self._batch(self.train, np.asarray(chunk))
+                batch = self._batch(self.train, np.asarray(chunk))
+                yield mirrored(batch) if flips is not None and flips[n] else batch
 
     def val_batches(self, batch_size: int) -> Iterator[dict[str, torch.Tensor]]:
         for chunk in batches_of(self.val_ids.tolist(), batch_size):

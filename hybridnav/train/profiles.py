@@ -176,7 +176,8 @@ _CPU_TOKEN = {**_CPU_SIZES, "depth_mult": 0.5, "head_channels": 512, "encoding_s
 # - the published distance weight (0.01, on the normalised head): at 0.1 the distance loss, in steps², was five
 #   times the action loss and the turn came later than the profile's epochs;
 # - no heading terms in the action loss (heading_weight 0): with them the positions turned later too;
-# - actions supervised for every goal 3–20 steps ahead (action_distances), not only 3–9, and i.i.d. batches.
+# - actions supervised for every goal 3–20 steps ahead (action_distances), not only 3–9, i.i.d. batches, and
+#   half the batches mirrored left-right (hybridnav.train.local_data.mirrored).
 _CPU_STEERING = {
     "encoder": "convnet",
     "width_mult": 1.0,
@@ -185,7 +186,7 @@ _CPU_STEERING = {
     "distance_std": 5.0,
     "heading_weight": 0.0,
 }
-_CPU_STEERING_DATA = {"action_distances": (2, 21), "neighbour_run": 1}
+_CPU_STEERING_DATA = {"action_distances": (2, 21), "neighbour_run": 1, "mirror": True}
 _CPU_TOKEN_MODELS = {
     "vint": {**_CPU_TOKEN, **_CPU_STEERING, "head_channels": 256},
     "nomad": {
