@@ -62,12 +62,15 @@ def waypoint_loss(
 ) -> torch.Tensor:
     """GNM's masked action MSE over (x, y, cos, sin) in spacing units, its heading terms weighted.
 
-    heading_weight 1 is the published loss. The cpu profile sets 0: with the headings in the loss, the heads
-    of GNM and ViNT stayed on the average straight path for more epochs than the profile trains, where the
-    positions alone learned to turn (docs/reproducing.md, "Why the heads learn only the mean"). Nothing
-    downstream reads a candidate's heading: the trackers follow its positions."""
+    heading_weight 1 is the published loss (the plain mean over the four terms). The cpu profile sets 0: with
+    the headings in the loss, or the positions' share of it halved, the heads of GNM and ViNT stayed on the
+    average straight path for more epochs than the profile trains, where the positions alone learned to turn
+    (docs/reproducing.md, "Why the heads learn only the mean"). Nothing downstream reads a candidate's heading:
+    the trackers follow its positions."""
     weights = torch.tensor([1.0, 1.0, heading_weight, heading_weight], dtype=actions.dtype, device=actions.device)
-    per_sample = ((actions - waypoint_targets(waypoints, spacing)).pow(2) * weights).flatten(1).mean(dim=1)
+    # a weighted mean, so that dropping the headings leaves the positions' weight against the distance term as it was
+    squared = (actions - waypoint_targets(waypoints, spacing)).pow(2) * weights
+    per_sample = squared.sum(dim=-1).mean(dim=-1) / weights.sum()
     return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
 
 
