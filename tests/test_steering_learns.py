@@ -67,7 +67,7 @@ def test_action_head_learns_to_turn_toward_the_goal(name: str) -> None:
     kwargs = {**PROFILES["cpu"].model_kwargs(name), "image_width": W, "image_height": H, "context_size": 0}
     model = create("local_model", name, **kwargs)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    for step in range(150):
+    for step in range(400):  # both turn by step 300-400 here; MobileNetV2 in GNM's place is at r 0.09 at 600
         batch = toy_batch(rng, 32, strip)
         loss, _ = model.loss(mirrored(batch) if step % 2 else batch)
         opt.zero_grad()
@@ -81,3 +81,15 @@ def test_action_head_learns_to_turn_toward_the_goal(name: str) -> None:
     label = held_out["waypoints"][..., :2].numpy()
     assert steers(pred, label), f"{name}: sideways r {sideways_r(pred[:, -1, 1], label[:, -1, 1]):+.2f}"
     assert not steers(np.broadcast_to(label.mean(0), label.shape).copy(), label)  # the average path fails
+
+
+def test_a_mirrored_batch_flips_the_images_and_every_sideways_label() -> None:
+    batch = toy_batch(np.random.default_rng(0), 4, np.random.default_rng(1).random((32, 128, 3)).astype(np.float32))
+    batch["gnss_offset"] = torch.tensor([[3.0, 2.0]] * 4)
+    batch["depth"] = torch.arange(8 * H * W, dtype=torch.float32).reshape(8, H, W)
+    out = mirrored(batch)
+    assert torch.equal(out["frames"], batch["frames"].flip(-1)) and torch.equal(out["depth"], batch["depth"].flip(-1))
+    assert torch.equal(out["waypoints"][..., [0, 2]], batch["waypoints"][..., [0, 2]])
+    assert torch.equal(out["waypoints"][..., [1, 3]], -batch["waypoints"][..., [1, 3]])
+    assert out["gnss_offset"].tolist() == [[3.0, -2.0]] * 4
+    assert torch.equal(mirrored(out)["waypoints"], batch["waypoints"])  # its own inverse
