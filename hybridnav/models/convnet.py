@@ -20,6 +20,7 @@ import torch
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.models.image_encoder import ImageEncoder
 from hybridnav.models.mobilenet import make_divisible
 
 STAGE_CHANNELS = (32, 64, 128)  # the last stage is out_dim wide
@@ -36,7 +37,7 @@ def _stage(cin: int, cout: int) -> nn.Sequential:
     )
 
 
-class ConvNetEncoder(nn.Module):
+class ConvNetEncoder(ImageEncoder):
     """(B, 3·num_images, H, W) → (B, out_dim) average-pooled features, as MobileNetEncoder's interface."""
 
     def __init__(self, num_images: int = 1, width_mult: float = 1.0, out_dim: int = 256) -> None:
@@ -57,15 +58,16 @@ class ConvNetEncoder(nn.Module):
         self.pool = nn.AdaptiveAvgPool2d(1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.pool(self.features(x)).flatten(1)
+        pooled: torch.Tensor = self.pool(self.features(x))
+        return pooled.flatten(1)
 
 
 ENCODER_KINDS: tuple[str, ...] = ("published", "convnet")
 
 
 def image_encoder(
-    who: str, kind: str, published: Callable[[int], nn.Module], num_images: int, width_mult: float, out_dim: int
-) -> nn.Module:
+    who: str, kind: str, published: Callable[[int], ImageEncoder], num_images: int, width_mult: float, out_dim: int
+) -> ImageEncoder:
     """The model's published encoder for `num_images` frames (`published(num_images)`), or a ConvNetEncoder as
     wide at its output."""
     if kind not in ENCODER_KINDS:

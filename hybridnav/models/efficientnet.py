@@ -22,6 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.models.image_encoder import ImageEncoder
 
 # (expand ratio, kernel, stride, output channels, repeats) per stage of B0.
 B0_STAGES: tuple[tuple[int, int, int, int, int], ...] = (
@@ -189,7 +190,7 @@ def batchnorm_to_groupnorm(module: nn.Module, channels_per_group: int = 16) -> n
     return module
 
 
-class EfficientNetEncoder(nn.Module):
+class EfficientNetEncoder(ImageEncoder):
     """`num_images` frames stacked on channels (B, 3·n, H, W) → one vector (B, out_dim): the B0 trunk, B0's
     1×1 conv head (1280 channels at width 1) and an average pool, as efficientnet-pytorch's
     extract_features + _avg_pooling give ViNT and NoMaD. norm "group" swaps BatchNorm for GroupNorm."""

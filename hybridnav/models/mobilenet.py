@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from hybridnav.errors import HybridnavError
+from hybridnav.models.image_encoder import ImageEncoder
 
 # (expansion t, output channels c, repeats n, first stride s) of MobileNetV2.
 INVERTED_RESIDUAL_SETTING: tuple[tuple[int, int, int, int], ...] = (
@@ -59,7 +60,7 @@ class InvertedResidual(nn.Module):
         return x + self.block(x) if self.use_skip else self.block(x)
 
 
-class MobileNetEncoder(nn.Module):
+class MobileNetEncoder(ImageEncoder):
     """(B, 3·num_images, H, W) → (B, out_dim) globally average-pooled features."""
 
     def __init__(self, num_images: int = 1, width_mult: float = 1.0, last_channel: int = 1280) -> None:
