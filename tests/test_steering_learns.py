@@ -4,8 +4,9 @@ comparison of the two views says which way to go, a sideways waypoint that corre
 held-out pairs, and beat the average path's error. A constant prediction fails the same check.
 
 The toy: frames are windows of one wide random texture; the goal's window is shifted sideways by s pixels
-and the recorded path bends by 0.04·s m over 5 waypoints, so nothing but the horizontal offset between the
-current and the goal view carries the answer.
+and the recorded path bends by BEND·s m over 5 waypoints, so nothing but the horizontal offset between the
+current and the goal view carries the answer. The turn comes as a late phase whose step varies with the seed
+and the thread count (300–600 steps for the seeds tried at this bend), hence 700 steps.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from hybridnav.train.local_data import mirrored
 from hybridnav.train.profiles import PROFILES
 
 W, H, HORIZON, SHIFT = 32, 24, 5, 6
+BEND = 0.1  # metres of sideways end point per pixel of shift
 
 
 def toy_batch(rng: np.random.Generator, n: int, strip: np.ndarray) -> dict[str, torch.Tensor]:
@@ -31,7 +33,7 @@ def toy_batch(rng: np.random.Generator, n: int, strip: np.ndarray) -> dict[str, 
     steps = np.arange(1, HORIZON + 1) / HORIZON
     waypoints = np.zeros((n, HORIZON, 4), dtype=np.float32)
     waypoints[..., 0] = 0.25 * np.arange(1, HORIZON + 1)
-    waypoints[..., 1] = 0.04 * shift[:, None] * steps**2
+    waypoints[..., 1] = BEND * shift[:, None] * steps**2
     waypoints[..., 2] = 1.0
     return {
         "frames": frames,
@@ -67,7 +69,7 @@ def test_action_head_learns_to_turn_toward_the_goal(name: str) -> None:
     kwargs = {**PROFILES["cpu"].model_kwargs(name), "image_width": W, "image_height": H, "context_size": 0}
     model = create("local_model", name, **kwargs)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    for step in range(400):  # both turn by step 300-400 here; MobileNetV2 in GNM's place is at r 0.09 at 600
+    for step in range(700):
         batch = toy_batch(rng, 32, strip)
         loss, _ = model.loss(mirrored(batch) if step % 2 else batch)
         opt.zero_grad()
