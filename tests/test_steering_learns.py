@@ -49,7 +49,9 @@ def toy_batch(rng: np.random.Generator, n: int, strip: np.ndarray) -> dict[str, 
 
 
 def sideways_r(pred: np.ndarray, label: np.ndarray) -> float:
-    return 0.0 if pred.std() < 1e-9 else float(np.corrcoef(pred, label)[0, 1])
+    """Pearson r; 0 for a prediction that does not vary (float32 rounding leaves a constant a tiny spread)."""
+    pred, label = pred.astype(np.float64), label.astype(np.float64)
+    return 0.0 if pred.std() <= 1e-6 * label.std() else float(np.corrcoef(pred, label)[0, 1])
 
 
 def steers(pred: np.ndarray, label: np.ndarray) -> bool:
