@@ -81,6 +81,9 @@ def _check(traj: Trajectory) -> None:
         raise HybridnavError(f"{where}[images]: shape {traj.images.shape}, expected ({n}, H, W, 3)")
 
 
+ACTION_DISTANCES = (2, 10)  # GNM's and ViNT's supervised goals for actions: 2 < d < 10 steps ahead
+
+
 class SampleIndex:
     """A fixed list of (context, current, goal, labels) samples over trajectories."""
 
@@ -93,8 +96,8 @@ class SampleIndex:
         horizon: int = 5,
         negative_prob: float = 0.05,
         seed: int = 0,
-        min_action_distance: int = 2,
-        max_action_distance: int = 10,
+        min_action_distance: int = ACTION_DISTANCES[0],
+        max_action_distance: int = ACTION_DISTANCES[1],
     ) -> None:
         """negative_prob 0.05 ≈ ViNT's 1/21 (offset 0 of 0..20 becomes a negative).
 

@@ -35,10 +35,14 @@ class DistanceHead(nn.Linear):
         return self.mean + self.std * super().forward(z).squeeze(-1)
 
 
+def masked_mean(per_sample: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The mean of per-sample losses over the samples with mask 1 (0 when none are masked in)."""
+    return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
+
+
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Mean squared error over samples with mask 1 (0 when none are masked in)."""
-    per_sample = (pred - target).pow(2).flatten(1).mean(dim=1)
-    return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
+    return masked_mean((pred - target).pow(2).flatten(1).mean(dim=1), mask)
 
 
 def actions_from_raw(raw: torch.Tensor, horizon: int) -> torch.Tensor:
@@ -70,8 +74,7 @@ def waypoint_loss(
     weights = torch.tensor([1.0, 1.0, heading_weight, heading_weight], dtype=actions.dtype, device=actions.device)
     # a weighted mean, so that dropping the headings leaves the positions' weight against the distance term as it was
     squared = (actions - waypoint_targets(waypoints, spacing)).pow(2) * weights
-    per_sample = squared.sum(dim=-1).mean(dim=-1) / weights.sum()
-    return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
+    return masked_mean(squared.sum(dim=-1).mean(dim=-1) / weights.sum(), mask)
 
 
 def check_frames(frames: torch.Tensor, width: int, height: int, who: str) -> None:

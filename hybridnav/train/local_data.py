@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from hybridnav.data.formats import open_dataset
-from hybridnav.data.samples import SampleIndex, frames_needed
+from hybridnav.data.samples import ACTION_DISTANCES, SampleIndex, frames_needed
 from hybridnav.data.split import Split, load_or_create_split
 from hybridnav.errors import HybridnavError
 from hybridnav.registry import create
@@ -175,7 +175,6 @@ class LocalTrainingData:
         self.model_context = model_context
         self.neighbour_run = neighbour_run
         self.mirror = mirror
-        self.action_distances: tuple[int, int] | None = None  # None: the SampleIndex defaults
         self.train_ids = subsample(len(train), max_train_samples)
         self.val_ids = subsample(len(val), max_val_samples)
         if len(self.train_ids) < 2 or len(self.val_ids) < 1:
@@ -200,12 +199,9 @@ class LocalTrainingData:
         samples. action_distances (lo, hi): actions are supervised for goals lo < d < hi steps ahead; None is
         GNM's published 2 < d < 10."""
         index: dict[str, Any] = dict(context_size=CONTEXT_SIZE, max_distance=MAX_DISTANCE, horizon=horizon)
-        supervised = None if action_distances is None else (int(action_distances[0]), int(action_distances[1]))
-        if supervised is not None:
-            index.update(min_action_distance=supervised[0], max_action_distance=supervised[1])
-        data = cls(SampleIndex(train, seed=seed, **index), SampleIndex(val, seed=VAL_SEED, **index), **kwargs)
-        data.action_distances = supervised
-        return data
+        if action_distances is not None:
+            index.update(min_action_distance=int(action_distances[0]), max_action_distance=int(action_distances[1]))
+        return cls(SampleIndex(train, seed=seed, **index), SampleIndex(val, seed=VAL_SEED, **index), **kwargs)
 
     def _batch(self, index: SampleIndex, ids: np.ndarray) -> dict[str, torch.Tensor]:
         return fit_context(index.batch(ids), self.model_context)
@@ -219,8 +215,9 @@ class LocalTrainingData:
         """What, besides the optimiser settings, fixes the batch order: a resume must keep it. The
         default (i.i.d. samples) is left out, so runs saved before the option existed still resume."""
         out: dict[str, Any] = {} if self.neighbour_run == 1 else {"neighbour_run": self.neighbour_run}
-        if self.action_distances is not None:
-            out["action_distances"] = list(self.action_distances)
+        supervised = (self.train.min_action_distance, self.train.max_action_distance)
+        if supervised != ACTION_DISTANCES:
+            out["action_distances"] = list(supervised)
         if self.mirror:
             out["mirror"] = True
         return out

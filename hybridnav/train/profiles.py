@@ -151,10 +151,10 @@ PROFILES["quick"] = Profile(
 #   with GroupNorm, depth supervised from the simulator's depth images. See models/goal_encoders.py for why.
 # - LBPM: 12 waypoints (3 s, about the 2.5 m reach of the arc-fan candidates; the paper gives no H) and
 #   the best-of-16 prior coverage loss, so exploration candidates differ in direction, not just length.
-# - GNM and ViKiNG: the distance loss weighted 0.1 instead of the published 0.01, and the distance head
-#   normalised (it predicts (d − 10) / 5 steps). With the published weights their distance heads sat at the
-#   labels' variance for most of the hour, and when they left it decided their Table I rows;
-#   docs/reproducing.md has the probes that chose this.
+# - ViKiNG (and GNM until its plain CNN, below): the distance loss weighted 0.1 instead of the published 0.01,
+#   and the distance head normalised (it predicts (d − 10) / 5 steps). With the published weights their
+#   MobileNetV2 distance heads sat at the labels' variance for most of the hour, and when they left it decided
+#   their Table I rows; docs/reproducing.md has the probes that chose this.
 # - channels_last in fp32: faster steps for the same figures (docs/speed.md, "Where a training step's time goes";
 #   benchmarks/bench_train_step.py --breakdown), which pays for the baselines' extra epochs (a 10-epoch GNM probe
 #   peaked at epoch 6 and then overfitted).
@@ -165,10 +165,10 @@ _CPU_DISTANCE = {"distance_weight": 0.1, "distance_mean": 10.0, "distance_std": 
 # ViNT and NoMaD: the cpu plan trains them with --extended (the shipped ones came from it), at sizes taken from
 # the baselines rather than calibrated by probes of their own. The encoders are the baselines' (width 0.5, depth
 # 0.5, head_channels 512 at width 1, which width 0.5 makes a 256-channel head as GNM's last_channel, encoding
-# 128). ViNT takes
-# GNM's distance fix as it is (α·w = 0.05). NoMaD's loss weighs distance by α = 1e-4; distance_weight 5000
-# makes α·w = 0.5 on the same normalised head: on tests/test_vint_nomad.py's toy drives α·w = 0.05 left its
-# distance unlearnt in two seeds of three and 0.5 learnt it in every seed tried. Both train the profile's 5 epochs.
+# 128). ViNT now takes GNM's steering settings instead (below). NoMaD's loss weighs distance by α = 1e-4;
+# distance_weight 5000 makes α·w = 0.5 on the same normalised head: on tests/test_vint_nomad.py's toy drives
+# α·w = 0.05 left its distance unlearnt in two seeds of three and 0.5 learnt it in every seed tried. NoMaD
+# trains the profile's 5 epochs.
 _CPU_TOKEN = {**_CPU_SIZES, "depth_mult": 0.5, "head_channels": 512, "encoding_size": 128}
 # GNM and ViNT: what made their action heads turn (docs/reproducing.md, "Why the heads learn only the mean").
 # - the plain CNN encoder (hybridnav.models.convnet) at width 1 in place of MobileNetV2 / EfficientNet-B0, which
@@ -179,11 +179,10 @@ _CPU_TOKEN = {**_CPU_SIZES, "depth_mult": 0.5, "head_channels": 512, "encoding_s
 # - actions supervised for every goal 3–20 steps ahead (action_distances), not only 3–9, i.i.d. batches, and
 #   half the batches mirrored left-right (hybridnav.train.local_data.mirrored).
 _CPU_STEERING = {
+    **_CPU_DISTANCE,  # its normalised head, at the published weight
+    "distance_weight": 0.01,
     "encoder": "convnet",
     "width_mult": 1.0,
-    "distance_weight": 0.01,
-    "distance_mean": 10.0,
-    "distance_std": 5.0,
     "heading_weight": 0.0,
 }
 _CPU_STEERING_DATA = {"action_distances": (2, 21), "neighbour_run": 1, "mirror": True}

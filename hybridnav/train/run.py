@@ -111,7 +111,7 @@ def local_model_and_data(
     if "camera" in parameters:
         kwargs["camera"] = common_camera(trajectories, data).to_dict()
     network = create("local_model", model, **kwargs)
-    sampling = profile.data_kwargs(model)  # action_distances, neighbour_run
+    sampling = profile.data_kwargs(model)  # action_distances, neighbour_run, mirror
     profile_run = int(sampling.pop("neighbour_run", profile.neighbour_run))
     training_data = LocalTrainingData.from_trajectories(
         split.train,
