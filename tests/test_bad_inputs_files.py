@@ -201,7 +201,7 @@ def test_files_and_folders_of_the_wrong_kind_are_one_line(tmp_path: Path, capsys
 def test_more_workers_than_cores_run_as_many_as_cores_with_a_note(capsys) -> None:
     import os
 
-    from hybridnav.eval.closed_loop.executors import local_workers
+    from hybridnav.workers import local_workers
 
     cores = len(os.sched_getaffinity(0))
     assert local_workers(cores) == cores and capsys.readouterr().err == ""

@@ -75,6 +75,17 @@ def test_the_same_command_writes_the_same_files_in_a_fresh_process(generated, tm
         assert (generated / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
 
 
+def test_two_workers_write_the_same_files_and_manifest_as_one(tmp_path):
+    """Worlds recorded in worker processes, finishing in any order, give the bytes one process writes."""
+    args = ["--worlds", "2", "--steps", "12", "--seed", "4", "--world-param", "size_m=30"]
+    for workers in ("1", "2"):
+        assert main(["data", "generate", "--out", str(tmp_path / workers), *args, "--workers", workers]) == 0
+    files = sorted(p.name for p in (tmp_path / "1").glob("*.hdf5"))
+    assert files == sorted(p.name for p in (tmp_path / "2").glob("*.hdf5")) and len(files) == 2
+    for name in [*files, "manifest.json"]:
+        assert (tmp_path / "1" / name).read_bytes() == (tmp_path / "2" / name).read_bytes(), name
+
+
 def test_the_exact_distance_transform_is_exact_and_repeats():
     from hybridnav.distance import exact_distance
 

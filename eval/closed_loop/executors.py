@@ -9,19 +9,15 @@ here and turned into a failed result, and the sweep goes on.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import multiprocessing as mp
 import os
-import sys
-import threading
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
 from typing import Any
 
 from hybridnav.errors import HybridnavError
 from hybridnav.eval.closed_loop.episode import run_task
 from hybridnav.eval.closed_loop.specs import EpisodeTask
+from hybridnav.workers import local_workers, spawn_pool, worker_threads
 
 OnResult = Callable[[EpisodeTask, dict[str, Any]], None]
 EXECUTORS = ("local", "ray")
@@ -29,42 +25,6 @@ EXECUTORS = ("local", "ray")
 
 def _died(task: EpisodeTask, why: str) -> dict[str, Any]:
     return {"status": "failed", "error": f"worker process died while running {task.key}: {why}", "wall_s": 0.0}
-
-
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS", "LP_NUM_THREADS")
-
-
-@contextmanager
-def worker_threads(n: int) -> Iterator[None]:
-    """Spawned workers inherit these at start: N workers × all-core BLAS/llvmpipe pools oversubscribe
-    the CPU (Ray does the same for its workers). Variables the user set are left alone."""
-    added = [v for v in THREAD_VARS if v not in os.environ]
-    os.environ.update({v: str(n) for v in added})
-    try:
-        yield
-    finally:
-        for v in added:
-            os.environ.pop(v, None)
-
-
-PARENT_POLL_S = 1.0
-
-
-def die_with_parent(parent_pid: int) -> None:
-    """Worker initializer: exit as soon as the parent is gone.
-
-    A pool's workers outlive a parent killed with SIGKILL (it gets no chance to stop them) and keep
-    using CPU as orphans. A daemon thread checks once a second whether the worker has been re-parented
-    and then exits at once; polling works on every POSIX system, where prctl(PR_SET_PDEATHSIG) is
-    Linux-only and tied to the thread that started the worker.
-    """
-
-    def watch() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(PARENT_POLL_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
 class InlineExecutor:
@@ -85,12 +45,6 @@ class LocalExecutor:
 
     def __init__(self, workers: int) -> None:
         self.workers = max(1, workers)
-        self.context = mp.get_context("spawn")  # fork would copy torch/MuJoCo/EGL state; spawn starts clean
-
-    def _pool(self, workers: int) -> cf.ProcessPoolExecutor:
-        return cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=self.context, initializer=die_with_parent, initargs=(os.getpid(),)
-        )
 
     def run(self, tasks: list[EpisodeTask], on_result: OnResult) -> None:
         with worker_threads(max(1, (os.cpu_count() or 1) // self.workers)):
@@ -104,7 +58,7 @@ class LocalExecutor:
         queue = list(reversed(tasks))
         suspects: list[EpisodeTask] = []
         while queue:
-            pool = self._pool(workers)
+            pool = spawn_pool(workers)
             running: dict[cf.Future, EpisodeTask] = {}
             broken = False
             try:
@@ -184,20 +138,6 @@ class RayExecutor:
         finally:
             if self.started:
                 ray.shutdown()
-
-
-def local_workers(workers: int) -> int:
-    """`workers`, capped at this machine's CPU cores with a note: more processes only queue for a core, each
-    holding its own world and models (--workers 1000 on 2 cores started 21 and ran 5x slower than 1)."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    if workers <= cores:
-        return workers
-    print(
-        f"note: --workers {workers}: this machine has {cores} CPU core(s), so {cores} worker(s) run; "
-        "more would only wait for a core",
-        file=sys.stderr,
-    )
-    return cores
 
 
 def make_executor(name: str, workers: int, ray_address: str | None = None) -> Any:

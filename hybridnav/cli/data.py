@@ -21,6 +21,7 @@ def run_generate(args: argparse.Namespace) -> int:
         args.world,
         dict(args.world_param or []),
         dict(args.explore_param or []),
+        args.workers,
     )
     return 0
 
@@ -81,6 +82,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         action="append",
         metavar="KEY=VALUE",
         help="exploration driver setting, repeatable (e.g. goal_max=10; see hybridnav/data/explore.py)",
+    )
+    g.add_argument(
+        "--workers",
+        type=count,
+        default=1,
+        help="worlds recorded at a time, each in its own process (the recordings are the same for any number)",
     )
     g.set_defaults(func=run_generate)
     r = verbs.add_parser(

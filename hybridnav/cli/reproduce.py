@@ -67,7 +67,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         default="rough",
         help="world terrain for the data and the closed loop (flat: the world every earlier figure used)",
     )
-    p.add_argument("--workers", type=count_or_zero, default=2, help="closed-loop worker processes (0: in this process)")
+    p.add_argument(
+        "--workers",
+        type=count_or_zero,
+        default=2,
+        help="worker processes for data generation and the closed loop (0: the closed loop in this process)",
+    )
     p.add_argument("--executor", choices=["local", "ray"], default="local")
     p.add_argument("--device", default="auto", help="training/inference device: auto, cpu or cuda")
     p.add_argument("--record", action="store_true", help="write a rerun .rrd per closed-loop episode")

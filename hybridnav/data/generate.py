@@ -8,8 +8,10 @@ rerun with different ones into the same directory is refused rather than mixing 
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import json
 import math
+import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -24,6 +26,7 @@ from hybridnav.errors import HybridnavError
 from hybridnav.interfaces import World
 from hybridnav.progress import bar
 from hybridnav.source_identity import world_generator
+from hybridnav.workers import spawn_pool, worker_threads
 
 MANIFEST = "manifest.json"
 FORMAT = "hybridnav-generated/1"
@@ -95,16 +98,65 @@ def _write_manifest(out: Path, manifest: dict[str, Any]) -> None:
     atomic_write(out / MANIFEST, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
-def generate(cfg: GenerateConfig, make_world: Callable[[int], World]) -> dict[str, Any]:
-    """Generate (or finish generating) the dataset; make_world(world_seed) builds one world. Returns the manifest."""
-    if cfg.worlds < 1 or cfg.steps < 1 or cfg.trajectories_per_world < 1:
-        raise HybridnavError("--worlds, --steps and --trajectories-per-world must all be at least 1")
+WorldMaker = Callable[[int], World]
+
+
+@dataclass(frozen=True)
+class RegisteredWorld:
+    """make_world for a registered world: picklable, so worker processes can build it too."""
+
+    name: str
+    params: dict[str, Any]
+
+    def __call__(self, world_seed_: int) -> World:
+        from hybridnav.registry import create
+
+        return create("world", self.name, world_seed=world_seed_, **self.params)
+
+
+def _record_world(
+    cfg: GenerateConfig, make_world: WorldMaker, index: int, todo: list[int], on_frame: Callable[[], None]
+) -> dict[str, Any]:
+    """Drive world `index`'s missing trajectories `todo` into their files; returns its manifest entry.
+    Each trajectory's randomness is (seed, world, trajectory), so any process may record any world."""
+    out, ws = Path(cfg.out), world_seed(cfg.seed, index)
+    names = [trajectory_file(ws, j) for j in range(cfg.trajectories_per_world)]
+    world = make_world(ws)
+    try:
+        explorer = Explorer(world, cfg.explore_config())
+        for j in todo:
+            rng = np.random.default_rng([cfg.seed, index, j])
+            write_recon(out / names[j], explorer.record(cfg.steps, rng, world_seed=ws, on_frame=on_frame))
+    finally:
+        getattr(world, "close", lambda: None)()  # one GL context at a time
+    return {
+        "seed": ws,
+        "files": names,
+        "camera": world.camera.to_dict(),
+        "georef": {"lat0": world.georef.lat0, "lon0": world.georef.lon0},
+        "dt": explorer.substeps * world.dt,
+        "explore": asdict(explorer.cfg),
+    }
+
+
+def _no_frame() -> None:
+    """A worker's frames are counted in the parent when its world is done."""
+
+
+def generate(cfg: GenerateConfig, make_world: WorldMaker, workers: int = 1) -> dict[str, Any]:
+    """Generate (or finish generating) the dataset; make_world(world_seed) builds one world. Returns the manifest.
+
+    With workers > 1, worlds are recorded in that many spawned processes (make_world must then be picklable,
+    e.g. a RegisteredWorld); the files are the same as with one, and only this process writes the manifest.
+    """
+    if cfg.worlds < 1 or cfg.steps < 1 or cfg.trajectories_per_world < 1 or workers < 1:
+        raise HybridnavError("--worlds, --steps, --trajectories-per-world and --workers must all be at least 1")
     if cfg.worlds > WORLDS_PER_SEED:
         raise HybridnavError(
             f"--worlds {cfg.worlds}: at most {WORLDS_PER_SEED} per --seed (world seeds are "
             f"seed*{WORLDS_PER_SEED} + i); generate more under another --seed into another --out"
         )
-    explore = cfg.explore_config()
+    cfg.explore_config()  # a bad setting fails before anything is written
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     manifest = read_manifest(out) or {**cfg.key(), "worlds": [], "complete": False}
@@ -120,38 +172,35 @@ def generate(cfg: GenerateConfig, make_world: Callable[[int], World]) -> dict[st
                 f"not {v!r}; use another --out or the original arguments to resume"
             )
     done = {w["seed"]: w for w in manifest["worlds"]}
-    total = cfg.worlds * cfg.trajectories_per_world
-    existing = sum(
-        (out / trajectory_file(world_seed(cfg.seed, i), j)).is_file()
-        for i in range(cfg.worlds)
-        for j in range(cfg.trajectories_per_world)
-    )
-    with bar("generate frames", total * cfg.steps, unit="frame", initial=existing * cfg.steps) as progress:
-        for i in range(cfg.worlds):
-            ws = world_seed(cfg.seed, i)
-            names = [trajectory_file(ws, j) for j in range(cfg.trajectories_per_world)]
-            todo = [j for j, name in enumerate(names) if not (out / name).is_file()]
-            if todo or ws not in done:
-                world = make_world(ws)
-                try:
-                    explorer = Explorer(world, explore)
-                    for j in todo:
-                        rng = np.random.default_rng([cfg.seed, i, j])
-                        rec = explorer.record(cfg.steps, rng, world_seed=ws, on_frame=lambda: progress.update(1))
-                        write_recon(out / names[j], rec)
-                finally:
-                    getattr(world, "close", lambda: None)()  # one GL context at a time
-                done[ws] = {
-                    "seed": ws,
-                    "files": names,
-                    "camera": world.camera.to_dict(),
-                    "georef": {"lat0": world.georef.lat0, "lon0": world.georef.lon0},
-                    "dt": explorer.substeps * world.dt,
-                    "explore": asdict(explorer.cfg),
-                }
-                manifest["worlds"] = [done[s] for s in sorted(done)]
-                _write_manifest(out, manifest)
-    manifest["worlds"] = [done[s] for s in sorted(done)]
+    pending: list[tuple[int, list[int]]] = []
+    for i in range(cfg.worlds):
+        files = [trajectory_file(world_seed(cfg.seed, i), j) for j in range(cfg.trajectories_per_world)]
+        todo = [j for j, name in enumerate(files) if not (out / name).is_file()]
+        if todo or world_seed(cfg.seed, i) not in done:
+            pending.append((i, todo))
+    total = cfg.worlds * cfg.trajectories_per_world * cfg.steps
+    initial = total - sum(len(todo) for _, todo in pending) * cfg.steps
+
+    def finished(entry: dict[str, Any]) -> None:
+        done[entry["seed"]] = entry
+        manifest["worlds"] = [done[s] for s in sorted(done)]
+        _write_manifest(out, manifest)
+
+    with bar("generate frames", total, unit="frame", initial=initial) as progress:
+        if workers == 1 or len(pending) <= 1:
+            for i, todo in pending:
+                finished(_record_world(cfg, make_world, i, todo, lambda: progress.update(1)))
+        else:
+            n = min(workers, len(pending))
+            with worker_threads(max(1, (os.cpu_count() or 1) // n)):
+                pool = spawn_pool(n)
+            try:
+                jobs = {pool.submit(_record_world, cfg, make_world, i, todo, _no_frame): todo for i, todo in pending}
+                for job in cf.as_completed(jobs):
+                    finished(job.result())
+                    progress.update(len(jobs[job]) * cfg.steps)
+            finally:  # on an error, the worlds not yet started are not started
+                pool.shutdown(wait=True, cancel_futures=True)
     wanted = {world_seed(cfg.seed, i) for i in range(cfg.worlds)}
     manifest["complete"] = wanted <= set(done) and all(
         (out / f).is_file() for w in manifest["worlds"] for f in w["files"]

@@ -27,11 +27,14 @@ def generate_dataset(
     world: str = "mujoco-outdoor",
     world_params: Mapping[str, Any] | None = None,
     explore_params: Mapping[str, Any] | None = None,
+    workers: int = 1,
 ) -> dict[str, Any]:
-    """Explore `worlds` worlds (seeds seed*1000 + i) into RECON-format recordings in `out`; returns the manifest."""
+    """Explore `worlds` worlds (seeds seed*1000 + i) into RECON-format recordings in `out`, `workers` worlds at a
+    time; returns the manifest. The recordings do not depend on `workers`."""
     from hybridnav.data.explore import ExploreConfig
-    from hybridnav.data.generate import GenerateConfig, generate
-    from hybridnav.registry import create, get
+    from hybridnav.data.generate import GenerateConfig, RegisteredWorld, generate
+    from hybridnav.registry import get
+    from hybridnav.workers import local_workers
 
     check_output_dir(out)
     params = dict(world_params or {})
@@ -55,7 +58,7 @@ def generate_dataset(
             f"--explore-param goal_min={explore.goal_min:g}, goal_max={explore.goal_max:g}: need 0 < goal_min ≤ "
             "goal_max (metres to the explorer's goals)"
         )
-    manifest = generate(cfg, lambda ws: create("world", world, world_seed=ws, **params))
+    manifest = generate(cfg, RegisteredWorld(world, params), local_workers(workers))
     files = sum(len(w["files"]) for w in manifest["worlds"])
     print(
         f"wrote {files} trajectories × {steps} frames in {out} "

@@ -47,7 +47,7 @@ def run_step(step: Step) -> Any:
     return step.work()
 
 
-def _generate(data: Path, plan: Plan, seed: int, terrain: str) -> Step:
+def _generate(data: Path, plan: Plan, seed: int, terrain: str, workers: int) -> Step:
     from hybridnav.data.make_dataset import generate_command, generate_dataset
 
     kwargs: dict[str, Any] = {
@@ -59,7 +59,8 @@ def _generate(data: Path, plan: Plan, seed: int, terrain: str) -> Step:
         "world_params": {"size_m": plan.world_size_m, "terrain": terrain},
         "explore_params": dict(plan.explore_params),
     }
-    return Step(["data", "generate", *generate_command(**kwargs)], lambda: generate_dataset(**kwargs))
+    argv = ["data", "generate", *generate_command(**kwargs), "--workers", str(workers)]
+    return Step(argv, lambda: generate_dataset(**kwargs, workers=workers))
 
 
 def _routes(data: Path, plan: Plan) -> Step:
@@ -162,7 +163,7 @@ def reproduce(
     # The file actually run, checkpoints filled in, so `hybridnav eval run` on it redoes the closed loop.
     atomic_write(label, lambda tmp: tmp.write_text(dump_toml(doc), encoding="utf-8"))
     data = out / "data"
-    log.run("data", lambda: run_step(_generate(data, plan, data_seed, terrain)))
+    log.run("data", lambda: run_step(_generate(data, plan, data_seed, terrain, max(1, workers))))
     if not shipped:
         log.run("map routes", lambda: run_step(_routes(data, plan)))
         # Every local model once per training seed, GBPM once: Table I scores local models, and the global map
