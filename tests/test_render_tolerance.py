@@ -1,9 +1,9 @@
 """The rough front camera stays within a stated tolerance of the frames it drew before its render was cut.
 
 The rough world draws its reeds, bushes and canopies with fewer facets than MuJoCo's default (docs/speed.md,
-"Data generation on the rough terrain"). This test keeps what the camera shows within the tolerance stated
-there, against frames rendered at `fc8fb5a` with the default tessellation (depth kept as float16), so the next speed-up cannot change
-the training images unnoticed. If the world itself is changed on purpose, rewrite the reference:
+"Data generation on the rough terrain"). This test keeps what the camera shows within that tolerance of frames
+rendered at `fc8fb5a` with the default tessellation (depth kept as float16), so that the next speed-up cannot
+change the training images unnoticed. If the world itself is changed on purpose, rewrite the reference:
 `python tests/test_render_tolerance.py --write`.
 """
 
@@ -18,10 +18,11 @@ REFERENCE = Path(__file__).parent / "data" / "rough_front_frames.npz"
 WORLD = {"world_seed": 5, "size_m": 60.0, "terrain": "rough"}
 POSES = range(8)  # reset seeds: random free starts and headings
 
-# The tolerance (docs/speed.md): mean absolute RGB difference, the share of pixels off by more than 16 grey
-# levels in any channel, and the share of pixels whose depth moved by more than 5 % or between hit and sky.
-RGB_MEAN_LEVELS = 0.5
-RGB_FAR_SHARE = 0.005
+# The tolerance (docs/speed.md): at most half of what the recorder's own JPEG encoding (quality 90) does to these
+# frames, 2.14 grey levels on average and 2.7 % of pixels off by more than 16 levels in a channel; and at most
+# 1 % of pixels whose depth moved by more than 5 % or between hit and sky (recordings keep depth as float16).
+RGB_MEAN_LEVELS = 1.0
+RGB_FAR_SHARE = 0.013
 DEPTH_FAR_SHARE = 0.01
 
 

@@ -25,6 +25,7 @@ ROBOT_RADIUS = float(np.hypot(ROBOT_HALF[0], ROBOT_HALF[1]))
 OVERHEAD_HEIGHT = 60.0  # above every canopy
 EXTENT = 100.0  # fixed model extent, so near/far planes (relative to it) are known in metres
 NEAR_M, FAR_M = 0.03, 400.0
+ROUGH_FACETS = (16, 10)  # (slices, stacks) of the rough world's round geoms: MuJoCo's default is (28, 16)
 MAX_TEXTURE = 2048
 # MuJoCo draws a plane as quads of this size: 1 m made a 200 m world 40k quads per frame.
 PLANE_GRID_M = 10.0
@@ -173,6 +174,11 @@ def build_mjcf(layout: Layout, opts: SceneOptions, rough: RoughScene | None = No
     # offsamples=0: with multisampling the depth read back is one sample's, 3/8 px off the pixel
     # centre that the RGB average and the CameraModel refer to (a ~1-4 % ground-depth error).
     shadow = 'shadowsize="4096" offsamples="0"' if opts.shadows else 'shadowsize="0" offsamples="0"'
+    if rough is not None:
+        # Reeds, bushes and canopies are ellipsoids, 3,000+ in a 120 m world and ~160 drawn per frame. At MuJoCo's
+        # default 28 x 16 facets they were most of a frame's software-rasterised triangles; 16 x 10 drew a frame
+        # in about half the time, within the tolerance of tests/test_render_tolerance.py (docs/speed.md).
+        shadow += f' numslices="{ROUGH_FACETS[0]}" numstacks="{ROUGH_FACETS[1]}"'
     cast = "true" if opts.shadows else "false"
     body = "\n      ".join(_obstacles(layout) if rough is None else _obstacles(layout, rough.ground))
     plane = (
