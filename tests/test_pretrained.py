@@ -208,10 +208,10 @@ def test_loading_is_quiet_when_nothing_changed(fake_run: Path, tmp_path: Path, c
 
 
 def test_a_shipped_checkpoint_names_the_command_that_retrains_the_set(fake_run: Path, shipped: Path, capsys):
-    from hybridnav.train.export import RETRAIN
+    from hybridnav.train.export import SHIPPING_PLANS
 
     config = json.loads((shipped / "viking" / "config.json").read_text())
-    assert config["retrain"] == RETRAIN
+    assert config["retrain"] == SHIPPING_PLANS["cpu"]  # the fake run is a cpu-plan run
     config["trained_with"]["world_generator"] = "f" * 16
     stale = shipped.parent / "stale-viking"
     stale.mkdir()
@@ -220,7 +220,7 @@ def test_a_shipped_checkpoint_names_the_command_that_retrains_the_set(fake_run: 
     (stale / "config.json").write_text(json.dumps(config))
     capsys.readouterr()
     load_model(stale)
-    assert f"retrain with `{RETRAIN}`" in capsys.readouterr().err
+    assert f"retrain with `{SHIPPING_PLANS['cpu']}`" in capsys.readouterr().err
 
 
 def test_the_pretrained_plan_scores_shipped_weights_on_unseen_worlds(shipped: Path, monkeypatch, tmp_path):

@@ -121,6 +121,34 @@ def test_extended_trains_vint_and_nomad_after_the_plan_and_adds_their_agents(tmp
     assert agents["ViNT"]["goal_image"] and "LBPM+GBPM" in agents
 
 
+def test_the_ship_plan_trains_every_model_on_the_curves_worlds_with_its_own_epochs(tmp_path, monkeypatch):
+    """`--plan ship`: the cpu plan's recipe on SHIP_WORLDS worlds, ViNT and NoMaD without --extended, the data
+    recorded by the plan's workers, and the ship profile: the cpu profile's models with fewer, longer epochs."""
+    import hybridnav.eval.closed_loop.sweep as sweep
+    import hybridnav.eval.report as report
+    import hybridnav.reproduce.pipeline as reproduce
+    from hybridnav.cli.main import main
+    from hybridnav.reproduce.plans import SHIP_WORLDS
+    from hybridnav.train.profiles import get_profile
+
+    issued: list[list[str]] = []
+    monkeypatch.setattr(reproduce, "run_step", lambda step: issued.append(step.argv))
+    summary = {"ran": 0, "ok": 0, "failed": 0, "skipped": 0, "total": 0, "episodes_per_min": 0, "failed_in_store": 0}
+    monkeypatch.setattr(sweep, "run_sweep", lambda *a: summary)
+    monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")
+    out = tmp_path / "ship"
+    assert main(["reproduce", "--plan", "ship", "--out", str(out), "--workers", "2"]) == 0
+    data = next(a for a in issued if a[:2] == ["data", "generate"])
+    assert data[data.index("--worlds") + 1] == str(SHIP_WORLDS) and data[data.index("--workers") + 1] == "2"
+    assert SHIP_WORLDS > PLANS["cpu"].worlds
+    trained = [(a[1], a[a.index("--profile") + 1]) for a in issued if a[0] == "train"]
+    assert trained == [(m, "ship") for m in ("viking", "gnm", "lbpm", "vint", "nomad", "gbpm")]
+    assert json.loads((out / "reproduce.json").read_text())["plan"] == "ship"
+    ship, cpu = get_profile("ship"), get_profile("cpu")
+    assert ship.models == cpu.models and ship.data == cpu.data and ship.lr == cpu.lr
+    assert all(ship.epochs_for(m) <= cpu.epochs_for(m) for m in ("viking", "gnm", "lbpm", "vint"))
+
+
 @pytest.mark.slow
 def test_reproduce_quick_end_to_end(tmp_path):
     out = tmp_path / "quick"

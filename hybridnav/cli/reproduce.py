@@ -40,8 +40,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         choices=sorted(PLANS),
         default=None,
         help="pretrained: minutes, no training, the shipped weights on unseen worlds; quick: minutes, checks every "
-        "stage runs; cpu: under an hour on 2 CPU cores, models that learn; paper: the paper's settings, for a GPU "
-        "(default)",
+        "stage runs; cpu: under an hour on 2 CPU cores, models that learn; ship: the shipped weights' recipe, every "
+        "model on 4x the cpu plan's worlds, hours on 2 CPU cores; paper: the paper's settings, for a GPU (default)",
     )
     p.add_argument("--quick", action="store_true", help="same as --plan quick")
     p.add_argument(

@@ -144,6 +144,7 @@ def reproduce(
         )
     if shipped:  # the newer baselines whenever they are shipped; their rows need no training here
         extended = all(m in manifest()["checkpoints"] for m in EXTENDED_MODELS)
+    extended = extended or plan.extended
     if seed < 0:
         raise HybridnavError(f"--seed {seed}: must be ≥ 0 (world seeds are seed*1000 + i); pick another --seed")
     data_seed = held_out_seed(seed, plan.worlds) if shipped else seed

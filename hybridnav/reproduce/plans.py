@@ -21,6 +21,9 @@ EXTENDED_MODELS = ("vint", "nomad")
 EXTENDED_AGENTS = "reproduce-extended-agents.toml"
 
 
+SHIP_WORLDS = 48  # 4x the cpu plan's 12: 8 validation and test worlds as there, 40 for training
+
+
 @dataclass(frozen=True)
 class Plan:
     """Sizes of one reproduction: the dataset, the training profile and the closed-loop experiment."""
@@ -39,6 +42,7 @@ class Plan:
     # them gave the cpu plan's GBPM no measurable gain: AUROC 0.906 against 0.914 without)
     map_routes: int = 300
     map_extra_worlds: int = 0
+    extended: bool = False  # train ViNT and NoMaD too, as `--extended` does
 
 
 PLANS = {
@@ -67,6 +71,19 @@ PLANS = {
         train_profile="cpu",
         experiment="reproduce-cpu.toml",
         explore_params=(("goal_min", 2.0), ("goal_max", 6.0)),
+    ),
+    # The weights everyone starts from (`pretrained export` ships them): the cpu plan's recipe and models on
+    # SHIP_WORLDS worlds, every model (ViNT and NoMaD too), epochs for that much data (the ship profile), and the
+    # cpu plan's closed loop. The size is the data curve's (docs/reproducing.md, "The learning curve in data").
+    "ship": Plan(
+        worlds=SHIP_WORLDS,
+        steps=300,
+        trajectories_per_world=4,
+        world_size_m=120,
+        train_profile="ship",
+        experiment="reproduce-cpu.toml",
+        explore_params=(("goal_min", 2.0), ("goal_max", 6.0)),
+        extended=True,
     ),
     # The paper's training settings (30 epochs, batch 32) on a RECON-sized share of generated data,
     # and the closed-loop sweep with many more trials than the paper's 5 per cell. Hours on a GPU.

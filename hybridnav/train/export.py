@@ -38,7 +38,13 @@ from hybridnav.pretrained import FORMAT, MANIFEST, PREFIX, world_of
 from hybridnav.source_identity import checkout_commit
 
 SHIPPED = ("lbpm", "gnm", "viking", "vint", "nomad", "gbpm")  # what a cpu plan (--extended) trains
-RETRAIN = "hybridnav reproduce --plan cpu --extended --out runs/cpu && hybridnav pretrained export --run runs/cpu"
+# The plans whose runs `pretrained export` accepts, and the command that remakes a set from each (the cpu plan
+# trains ViNT and NoMaD only with --extended).
+SHIPPING_PLANS = {
+    "ship": "hybridnav reproduce --plan ship --out runs/ship && hybridnav pretrained export --run runs/ship",
+    "cpu": "hybridnav reproduce --plan cpu --extended --out runs/cpu && hybridnav pretrained export --run runs/cpu",
+}
+RETRAIN = SHIPPING_PLANS["ship"]
 _TRAINER_KEYS = ("epoch", "epochs", "seed", "selection", "settings")  # what provenance reads; not the optimiser
 
 
@@ -80,7 +86,7 @@ def _gbpm_data(run: Path, recipe: dict[str, Any]) -> dict[str, Any]:
     return {"recipe": {**recipe, "map_routes": sides.get("map_routes", [])}, "world_seeds": worlds}
 
 
-def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
+def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool, retrain: str) -> dict[str, Any]:
     """Write `ckpt` as a shipped checkpoint directory `dest`: its weights (fp16 on request), config.json
     with the new hash and the retrain command, and the trainer facts provenance reads. Returns config.json."""
     meta = read_config(ckpt)
@@ -91,7 +97,7 @@ def copy_checkpoint(ckpt: Path, dest: Path, fp16: bool) -> dict[str, Any]:
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     write_weights(state, tmp / WEIGHTS)
-    meta = {**meta, "weights_sha256": file_sha256(tmp / WEIGHTS), "retrain": RETRAIN}
+    meta = {**meta, "weights_sha256": file_sha256(tmp / WEIGHTS), "retrain": retrain}
     meta["weights_dtype"] = "float16" if fp16 else "float32"
     (tmp / CONFIG).write_text(json.dumps(meta, indent=2, sort_keys=True), encoding="utf-8")
     info = trainer_info(ckpt)
@@ -124,10 +130,10 @@ def export(
     scores the new set on the check set (`hybridnav pretrained check --figures` compares against it): it runs
     once the manifest is written, since it loads the set through it, and its result is the manifest's "check"."""
     log = read_json(run / "reproduce.json", f"{run} is not a finished `hybridnav reproduce` run")
-    if log.get("plan") != "cpu":
+    if log.get("plan") not in SHIPPING_PLANS:
         raise HybridnavError(
-            f"{run / 'reproduce.json'}: key 'plan' is {log.get('plan')!r}; the shipped set comes from the cpu plan "
-            f"(`{RETRAIN}`)"
+            f"{run / 'reproduce.json'}: key 'plan' is {log.get('plan')!r}; the shipped set comes from the ship plan "
+            f"(`{RETRAIN}`) or the cpu plan"
         )
     data = read_json(run / "data" / "manifest.json", "the run's data folder is incomplete")
     split = read_json(run / "data" / "split.json", "train a model on the run's data first")
@@ -153,14 +159,14 @@ def export(
     recipe.update({k: data[k] for k in ("explore_params", "world_generator") if k in data})
     gbpm_data = _gbpm_data(run, recipe) if "gbpm" in found else {}  # read before anything is written
     # The run by its name, and each checkpoint within it: an absolute path says only where one machine kept it.
-    source = {"plan": "cpu", "run": run.resolve().name, "terrain": log.get("terrain")}
+    source = {"plan": log["plan"], "run": run.resolve().name, "terrain": log.get("terrain")}
     worlds = {side: _world_seeds(split.get(side, [])) for side in ("train", "val", "test")}
     entries = {}
     dest.mkdir(parents=True, exist_ok=True)
     for model in found:
         ckpt = resolve(run / model)
         trainer = trainer_info(ckpt)  # before the copy, which keeps only what provenance reads
-        meta = copy_checkpoint(ckpt, dest / model, fp16)
+        meta = copy_checkpoint(ckpt, dest / model, fp16, SHIPPING_PLANS[log["plan"]])
         chosen = kept_epoch_record(trainer)
         entries[model] = {
             "reference": f"{PREFIX}{model}",
@@ -187,7 +193,7 @@ def export(
                 "table1": _figures(table1.get(meta["name"])) if meta["kind"] == "local_model" else None,
             },
         }
-    doc = {"format": FORMAT, "retrain": RETRAIN, "checkpoints": {**kept, **entries}}
+    doc = {"format": FORMAT, "retrain": SHIPPING_PLANS[log["plan"]], "checkpoints": {**kept, **entries}}
     for said in ("notes", "world_generator_history"):  # what was said of the entries kept as they were still holds
         if kept and previous.get(said):
             doc[said] = previous[said]

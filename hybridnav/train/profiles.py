@@ -8,7 +8,7 @@ model declares its own kwargs per profile next to its class (`plugin_sizes`, doc
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from hybridnav.errors import HybridnavError
@@ -44,8 +44,9 @@ class Profile:
         return int(self.model_epochs.get(model, self.epochs))
 
 
-# A profile a plugin need not declare, and the one it gets instead: the built-ins' `tiny` trains quick's widths.
-PROFILE_FALLBACK = {"tiny": "quick"}
+# A profile a plugin need not declare, and the one it gets instead: the built-ins' `tiny` trains quick's widths,
+# and `ship` the cpu profile's.
+PROFILE_FALLBACK = {"tiny": "quick", "ship": "cpu"}
 
 
 def plugin_sizes(model: str, profile: str) -> dict[str, Any]:
@@ -243,6 +244,13 @@ PROFILES["cpu"] = Profile(
     },
     model_epochs={"gnm": 7, "viking": 7, "lbpm": 5, "gbpm": 25, "vint": 7},
     data={"gbpm": {"tile": 96, "tiles_per_epoch": 640}, "gnm": _CPU_STEERING_DATA, "vint": _CPU_STEERING_DATA},
+)
+
+# The ship plan's: the cpu profile's models, optimiser and data keys on 4x the data, so each epoch is 4x the steps.
+# Epochs where the data curve's validation flattened (docs/reproducing.md, "The learning curve in data"), still
+# chosen on validation.
+PROFILES["ship"] = replace(
+    PROFILES["cpu"], name="ship", model_epochs={"gnm": 5, "viking": 5, "lbpm": 4, "gbpm": 25, "vint": 5, "nomad": 4}
 )
 
 
