@@ -233,23 +233,25 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
             x = self.schedule.step(self.run_part("denoise", x, steps, cond), t, x)
         return x
 
+    def _decision_encoding(self, decision: DecisionInput) -> torch.Tensor:
+        """The fused encoding (1, E) of one decision: goal-conditioned with a goal image, goal-masked without."""
+        obs, goal_stack = propose_inputs(self, decision, "nomad")
+        obs_tokens = cached_tokens(self.token_cache, obs, decision.frame_ids, lambda f: self.run_part("obs", f))[None]
+        if goal_stack is None:  # goal masked: its token is never attended to, so any value does
+            goal_token, masked = torch.zeros_like(obs_tokens[:, :1]), torch.ones(1, device=obs.device)
+        else:
+            goal_token, masked = self.run_part("goal", goal_stack)[:, None], torch.zeros(1, device=obs.device)
+        return self.run_part("fuse", torch.cat([obs_tokens, goal_token], dim=1), masked)
+
     @torch.no_grad()
     def propose(self, decision: DecisionInput, num_candidates: int) -> Candidates:
         """K diffusion samples, goal-conditioned with a goal image, goal-masked without (see the module docstring)."""
         if num_candidates < 1:
             raise HybridnavError(f"nomad.propose: num_candidates must be >= 1, got {num_candidates}")
-        obs, goal_stack = propose_inputs(self, decision, "nomad")
         with self.evaluating():
-            obs_tokens = cached_tokens(self.token_cache, obs, decision.frame_ids, lambda f: self.run_part("obs", f))[
-                None
-            ]
-            if goal_stack is None:  # goal masked: its token is never attended to, so any value does
-                goal_token, masked = torch.zeros_like(obs_tokens[:, :1]), torch.ones(1, device=obs.device)
-            else:
-                goal_token, masked = self.run_part("goal", goal_stack)[:, None], torch.zeros(1, device=obs.device)
-            encoding = self.run_part("fuse", torch.cat([obs_tokens, goal_token], dim=1), masked)
+            encoding = self._decision_encoding(decision)
             sample = self.sample_actions(encoding, num_candidates)
-            if goal_stack is None:
+            if decision.goal is None:
                 distance = torch.zeros(num_candidates)
             else:
                 distance = self.distance(encoding).expand(num_candidates)
@@ -258,6 +260,16 @@ class NoMaD(ExportableModule, nn.Module, LearnedLocalModel):
             distance=distance.cpu().numpy().astype(np.float64),
             gnss_offset=np.full((num_candidates, 2), np.nan),
         )
+
+    @torch.no_grad()
+    def goal_distance(self, decision: DecisionInput) -> float:
+        """The temporal distance to decision.goal without sampling actions. Topological localisation asks it of
+        every node in its window and samples actions for the subgoal only, as navigate.py runs NoMaD's distance
+        head alone over the nodes (hybridnav.nav.topomap.DistanceToGoal)."""
+        if decision.goal is None:
+            raise HybridnavError("nomad.goal_distance: the decision has no goal image; give DecisionInput.goal")
+        with self.evaluating():
+            return float(self.distance(self._decision_encoding(decision)).reshape(-1)[0])
 
 
 class _Fuse(nn.Module):

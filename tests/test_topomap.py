@@ -49,6 +49,30 @@ def drive(topomap: TopologicalMap, where: float) -> list[int]:
     return asked
 
 
+def test_with_a_distance_alone_localisation_proposes_once_for_the_subgoal() -> None:
+    """A planner with goal_distance (NoMaD) is asked the distance of every node in the window and one proposal,
+    for the subgoal; the localisation is the one its proposals' distances would give."""
+    nodes = [torch.full((3, 4, 4), float(i)) for i in range(8)]
+    truth = [6.0, 4.0, 2.0, 5.0, 8.0, 9.0, 9.0, 9.0]  # node 2 is closest and under the threshold: subgoal 3
+    proposed: list[float] = []
+
+    def propose(d: DecisionInput) -> Candidates:
+        proposed.append(float(d.goal[0, 0, 0]))
+        return Candidates(np.zeros((1, 5, 4)), np.array([truth[int(d.goal[0, 0, 0])]]), np.full((1, 2), np.nan))
+
+    def distance(d: DecisionInput) -> float:
+        return truth[int(d.goal[0, 0, 0])]
+
+    decision = DecisionInput(current=torch.zeros(3, 4, 4), context=None)
+    both = TopologicalMap(nodes, TopomapConfig()), TopologicalMap(nodes, TopomapConfig())
+    both[0].propose(propose, decision, lambda i: i)
+    assert proposed == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]  # one proposal per node of the window
+    proposed.clear()
+    chosen = both[1].propose(propose, decision, lambda i: i, distance)
+    assert proposed == [3.0] and (both[1].node, both[1].subgoal) == (both[0].node, both[0].subgoal) == (2, 3)
+    assert chosen.distance[0] == truth[3]
+
+
 def test_the_window_spans_radius_behind_to_radius_plus_one_ahead_and_never_passes_the_last_node() -> None:
     nodes = [torch.tensor(float(i)) for i in range(12)]
     topomap = TopologicalMap(nodes, TopomapConfig(topomap_radius=2, topomap_close_threshold=THRESHOLD))

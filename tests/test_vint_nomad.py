@@ -126,6 +126,18 @@ def test_nomad_explores_with_k_distinct_samples_batched_per_step(batch) -> None:
         model.propose(first_decision(batch), 0)
 
 
+def test_nomad_goal_distance_is_its_proposals_distance_without_a_single_denoising_step(batch) -> None:
+    """What topological localisation asks of every node: the distance head alone, the same number propose gives."""
+    model = NoMaD(**TINY_NOMAD).eval()
+    calls: list[int] = []
+    model.noise_net.register_forward_hook(lambda _m, args, _out: calls.append(args[0].shape[0]))
+    distance = model.goal_distance(first_decision(batch))
+    assert calls == []
+    assert distance == pytest.approx(float(model.propose(first_decision(batch), 2).distance[0]), abs=1e-6)
+    with pytest.raises(HybridnavError, match="no goal image"):
+        model.goal_distance(first_decision(batch, goal=False))
+
+
 def test_nomad_goal_mask_hides_the_goal() -> None:
     model = NoMaD(**TINY_NOMAD).eval()
     tokens = torch.randn(2, 5, 32)

@@ -34,7 +34,7 @@ from hybridnav.nav.config import StackConfig
 from hybridnav.nav.frames import EPS, FrameHistory, image_tensor
 from hybridnav.nav.goals import GoalTracker
 from hybridnav.nav.runtime import DecisionRuntime
-from hybridnav.nav.topomap import TopologicalMap, TopomapConfig
+from hybridnav.nav.topomap import DistanceToGoal, TopologicalMap, TopomapConfig
 from hybridnav.types import (
     CameraModel,
     Candidates,
@@ -322,10 +322,10 @@ class NavigationStack:
         with self.decision.running():
             if self.topomap is None:
                 return self.local_planner.propose(decision, k)
-            episode = self.episode
-            return self.topomap.propose(
-                lambda d: self.local_planner.propose(d, k), decision, lambda i: (episode, "node", i)
-            )
+            episode, planner = self.episode, self.local_planner
+            distance = planner.goal_distance if isinstance(planner, DistanceToGoal) else None
+            node = lambda i: (episode, "node", i)  # noqa: E731
+            return self.topomap.propose(lambda d: planner.propose(d, k), decision, node, distance)
 
     def _decide(self, obs: Observation) -> None:
         if self.topomap is not None and self.topomap.at_goal:  # the model believes it has arrived: stays stopped

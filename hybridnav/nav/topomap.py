@@ -10,14 +10,16 @@ Localising to the last node means the model believes it is at the goal, and the 
 visualnav's controller does on `reached_goal`.
 
 Nothing here knows one model from another: any local planner that takes a goal image (`propose` with
-`DecisionInput.goal`) and predicts a temporal distance (`Candidates.distance`) navigates this way.
+`DecisionInput.goal`) and predicts a temporal distance (`Candidates.distance`) navigates this way. A planner whose
+proposals are costly and whose distance is not (NoMaD's diffusion) may also give `goal_distance` (DistanceToGoal):
+localisation then asks it of every node, and proposes once, for the subgoal.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Annotated, Any
+from typing import Annotated, Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -34,6 +36,14 @@ class TopomapConfig:
     topomap_close_threshold: NonNegative = 3.0
     """Topological map: a predicted temporal distance (steps of 0.25 s) under which the localised node counts as
     reached and the next node becomes the subgoal, navigate.py's --close-threshold (docs/facts.md)."""
+
+
+@runtime_checkable
+class DistanceToGoal(Protocol):
+    """What a local planner may add for topological maps: the temporal distance (steps) to the decision's goal
+    image alone, without proposing actions."""
+
+    def goal_distance(self, decision: DecisionInput) -> float: ...
 
 
 def node_distance(candidates: Candidates) -> float:
@@ -88,13 +98,15 @@ class TopologicalMap:
         propose: Callable[[DecisionInput], Candidates],
         decision: DecisionInput,
         goal_id: Callable[[int], Any],
+        distance: Callable[[DecisionInput], float] | None = None,
     ) -> Candidates:
-        """Localise with one proposal per node of the window (decision with that node as its goal image, named
-        goal_id(node) for caches) and return the subgoal's candidates."""
+        """Localise on the window's nodes (the decision with each node as its goal image, named goal_id(node) for
+        caches) and return the subgoal's candidates: with `distance`, one distance per node and one proposal for
+        the subgoal; without, one proposal per node, whose candidates give the distance."""
         window = self.window()
-        proposals = [propose(replace(decision, goal=self.nodes[i], goal_id=goal_id(i))) for i in window]
-        self.node, self.subgoal = localise(
-            [node_distance(c) for c in proposals], window.start, self.node, self.config.topomap_close_threshold
-        )
+        asks = [replace(decision, goal=self.nodes[i], goal_id=goal_id(i)) for i in window]
+        proposals = [] if distance is not None else [propose(d) for d in asks]
+        distances = [distance(d) for d in asks] if distance is not None else [node_distance(c) for c in proposals]
+        self.node, self.subgoal = localise(distances, window.start, self.node, self.config.topomap_close_threshold)
         self.localised.append((decision.scene.time if decision.scene is not None else float("nan"), self.node))
-        return proposals[self.subgoal - window.start]
+        return proposals[self.subgoal - window.start] if proposals else propose(asks[self.subgoal - window.start])
