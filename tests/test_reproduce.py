@@ -37,7 +37,7 @@ def test_quick_plan_experiment_validates_once_checkpoints_exist(tmp_path):
     experiment = parse_experiment(
         experiment_with_checkpoints(PLANS["quick"].experiment, tmp_path, "rough"), tmp_path / "x.toml"
     )
-    assert {a.name for a in experiment.agents} == {"ViKiNG", "GNM", "LBPM", "LBPM+GBPM"}
+    assert {a.name for a in experiment.agents} == {"ViKiNG", "GNM", "GNM (topological map)", "LBPM", "LBPM+GBPM"}
 
 
 def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all(tmp_path, monkeypatch):

@@ -113,6 +113,7 @@ PLANS = {
             "GBPM + A* + DWA",
             "LBPM+GBPM",
             "GNM",
+            "GNM (topological map)",
             "ViKiNG",
             "NoMaD+GBPM",
         ),
