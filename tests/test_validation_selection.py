@@ -78,6 +78,8 @@ def test_training_never_reads_the_test_split_and_table_i_does(tmp_path: Path, mo
     assert main(["train", "gnm", *args, "--model-param", "image_height=24", "--out", str(tmp_path / "gnm")]) == 0
     during_training = set().union(*read)
     assert during_training and during_training.isdisjoint(test_names)  # train and validation only
+    header = (tmp_path / "gnm" / "curves.csv").read_text().splitlines()[0].split(",")
+    assert {"val_far_close", "val_ade", "val_fde", "val_sideways_r"} <= set(header)  # the actions beside Table I's
     read.clear()
     assert (
         main(

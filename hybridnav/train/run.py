@@ -202,12 +202,12 @@ def _train(model_name: str, data: str | Path, out: str | Path, s: TrainSettings)
         write_map_worlds(Path(out), training_data.worlds, [] if s.overhead else route_settings(data_dir))
         kind, select, evaluate = "network", Selection("val_auroc", higher_is_better=True), evaluate_map
     else:
-        from hybridnav.train.temporal_distance import distance_metrics
+        from hybridnav.train.local_validation import local_metrics
 
         model, training_data = local_model_and_data(
             model_name, data, profile, s.seed, s.dataset, s.neighbour_run, s.model_params
         )
-        kind, evaluate = "local_model", distance_metrics
+        kind, evaluate = "local_model", local_metrics
         select = Selection("val_far_close", higher_is_better=True)  # Table I's headline figure
     print(
         f"training {model_name} ({profile.name} profile) on {data}; checkpoints in {out} "
