@@ -4,7 +4,7 @@ checkpoints the plan trained (or, for a plan that trains nothing, at the shipped
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -72,19 +72,6 @@ PLANS = {
         experiment="reproduce-cpu.toml",
         explore_params=(("goal_min", 2.0), ("goal_max", 6.0)),
     ),
-    # The weights everyone starts from (`pretrained export` ships them): the cpu plan's recipe and models on
-    # SHIP_WORLDS worlds, every model (ViNT and NoMaD too), epochs for that much data (the ship profile), and the
-    # cpu plan's closed loop. The size is the data curve's (docs/reproducing.md, "The learning curve in data").
-    "ship": Plan(
-        worlds=SHIP_WORLDS,
-        steps=300,
-        trajectories_per_world=4,
-        world_size_m=120,
-        train_profile="ship",
-        experiment="reproduce-cpu.toml",
-        explore_params=(("goal_min", 2.0), ("goal_max", 6.0)),
-        extended=True,
-    ),
     # The paper's training settings (30 epochs, batch 32) on a RECON-sized share of generated data,
     # and the closed-loop sweep with many more trials than the paper's 5 per cell. Hours on a GPU.
     "paper": Plan(
@@ -119,6 +106,12 @@ PLANS = {
         ),
     ),
 }
+
+
+# The weights everyone starts from (`pretrained export` ships them): the cpu plan's recipe and models on SHIP_WORLDS
+# worlds, every model (ViNT and NoMaD too), epochs for that much data (the ship profile), and the cpu plan's
+# closed loop. The size is the data curve's (docs/reproducing.md, "The learning curve in data").
+PLANS["ship"] = replace(PLANS["cpu"], worlds=SHIP_WORLDS, train_profile="ship", extended=True)
 
 
 def model_dir(out: Path, model: str, seed: int, first_seed: int) -> Path:
