@@ -100,18 +100,22 @@ def plot(rows: list[dict[str, object]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
-    for model in sorted({str(r["model"]) for r in rows}):
+    for k, model in enumerate(sorted({str(r["model"]) for r in rows})):
         mine = [r for r in rows if r["model"] == model]
         x = np.array([r["train_recordings"] for r in mine], dtype=float)
         test = np.array([r["test_far_close"] for r in mine], dtype=float)
         err = np.array([[t - r["test_low"], r["test_high"] - t] for t, r in zip(test, mine)], dtype=float).T
-        left.errorbar(x, test, yerr=err, marker="o", capsize=3, label=f"{model} test")
-        left.plot(x, [r["val_far_close"] for r in mine], "--", marker="x", label=f"{model} validation")
-        right.plot(x, [r["sideways_r"] for r in mine], marker="o", label=model)
+        colour = f"C{k}"
+        left.errorbar(x, test, yerr=err, marker="o", capsize=3, color=colour, label=f"{model} test (95% CI)")
+        left.plot(x, [r["val_far_close"] for r in mine], "--", marker="x", color=colour, label=f"{model} validation")
+        right.plot(x, [r["sideways_r"] for r in mine], marker="o", color=colour, label=model)
+    ticks = sorted({int(r["train_recordings"]) for r in rows})
     left.set(xscale="log", xlabel="training recordings (75 s each)", ylabel="far/close (%)", title="Table I")
     right.set(xscale="log", xlabel="training recordings", ylabel="sideways r", title="actions: sideways r (test)")
     right.axhline(0.5, color="grey", linestyle=":", label="target 0.5")
     for ax in (left, right):
+        ax.set_xticks(ticks, [str(t) for t in ticks])
+        ax.minorticks_off()
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
