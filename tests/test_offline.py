@@ -338,7 +338,7 @@ def test_resume_refuses_another_neighbour_run(data_dir, tmp_path):
 
 
 def test_action_figures_on_hand_made_paths():
-    from hybridnav.eval.offline.actions import action_figures, path_scores
+    from hybridnav.train.action_scores import action_figures, path_scores
 
     rng = np.random.default_rng(0)
     label = np.cumsum(rng.normal([0.25, 0.0], [0.02, 0.05], (50, 5, 2)), axis=1)

@@ -40,14 +40,7 @@ from hybridnav.checkpoint import load_model, read_config
 from hybridnav.data.samples import SampleIndex, frames_needed
 from hybridnav.device import resolve_device
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.offline.actions import (
-    ACTION_HEADER,
-    ACTION_NOTE,
-    action_samples,
-    action_table,
-    reference_figures,
-    score_actions,
-)
+from hybridnav.eval.offline.actions import ACTION_HEADER, ACTION_NOTE, action_table
 from hybridnav.eval.offline.seeds import group_summary, seed_label, seed_table
 from hybridnav.eval.provenance import (
     SHORT_HASH,
@@ -61,6 +54,7 @@ from hybridnav.eval.table import fmt_interval, markdown_table
 from hybridnav.interfaces import require_learned
 from hybridnav.pretrained import seen_worlds, world_of
 from hybridnav.registry import names
+from hybridnav.train.action_scores import action_samples, reference_figures, score_actions
 from hybridnav.train.local_data import (
     CONTEXT_SIZE,
     HORIZON,

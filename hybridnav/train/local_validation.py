@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from hybridnav.seeding import preserved_rng
+from hybridnav.train.action_scores import action_samples, score_actions
 from hybridnav.train.local_data import LocalTrainingData
 from hybridnav.train.temporal_distance import distance_metrics
 
@@ -22,9 +23,7 @@ VAL_ACTION_SAMPLES = 200  # of the validation recordings' anchors: ~2 s of GNM's
 
 def action_metrics(model: Any, data: LocalTrainingData) -> dict[str, float]:
     """val_ade, val_fde and val_sideways_r of the model's first candidate, by the same scorer as Table I's actions
-    (hybridnav.eval.offline.actions), on a fixed subset of the validation recordings."""
-    from hybridnav.eval.offline.actions import action_samples, score_actions
-
+    (hybridnav.train.action_scores), on a fixed subset of the validation recordings."""
     with preserved_rng():
         index, rows = action_samples(data.val.trajectories, int(getattr(model, "context_size", 0)), seed=0)
         rows = rows[np.linspace(0, len(rows) - 1, min(len(rows), VAL_ACTION_SAMPLES)).round().astype(int)]
