@@ -105,8 +105,11 @@ class TopologicalMap:
         the subgoal; without, one proposal per node, whose candidates give the distance."""
         window = self.window()
         asks = [replace(decision, goal=self.nodes[i], goal_id=goal_id(i)) for i in window]
-        proposals = [] if distance is not None else [propose(d) for d in asks]
-        distances = [distance(d) for d in asks] if distance is not None else [node_distance(c) for c in proposals]
+        if distance is None:
+            proposals = [propose(d) for d in asks]
+            distances = [node_distance(c) for c in proposals]
+        else:
+            proposals, distances = [], [distance(d) for d in asks]
         self.node, self.subgoal = localise(distances, window.start, self.node, self.config.topomap_close_threshold)
         self.localised.append((decision.scene.time if decision.scene is not None else float("nan"), self.node))
         return proposals[self.subgoal - window.start] if proposals else propose(asks[self.subgoal - window.start])
