@@ -30,7 +30,7 @@ import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 import torch
@@ -52,6 +52,7 @@ from hybridnav.eval.provenance import (
 from hybridnav.eval.stats import bootstrap_ci
 from hybridnav.eval.table import fmt_interval, markdown_table
 from hybridnav.interfaces import require_learned
+from hybridnav.io import atomic_write
 from hybridnav.pretrained import seen_worlds, world_of
 from hybridnav.registry import names
 from hybridnav.train.action_scores import action_samples, reference_figures, score_actions
@@ -207,29 +208,43 @@ def write_tables(
         f"{rows[label]['n_samples']} distance samples, MAE {rows[label]['mean_abs_error']:.2f} steps"
         for label in order
     ]
-    (out / "table1.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
-    with (out / "table1.csv").open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(
-            ["model", "registry_name"]
-            + [f"{c}{s}" for c in COLUMNS for s in ("", "_low", "_high")]
-            + [f"paper_{c}" for c in COLUMNS]
-            + ["n_pairs", "n_samples", "checkpoint", "epoch", "weights_sha256", "train_seed"]
-        )
-        for label in order:
-            row, paper = rows[label], PAPER.get(rows[label]["registry_name"], {})
-            prov = row["provenance"]
-            writer.writerow(
-                [label, row["registry_name"]]
-                + [f"{v:.4f}" for c in COLUMNS for v in row[c]]
-                + [paper.get(c, "") for c in COLUMNS]
-                + [row["n_pairs"], row["n_samples"]]
-                + [prov["checkpoint_dir"], prov["epoch"], prov["weights_sha256"][:SHORT_HASH], prov.get("seed", "")]
-            )
-    with (out / "actions.csv").open("w", newline="", encoding="utf-8") as fh:
-        csv.writer(fh).writerows([ACTION_HEADER[:-1] + ["verdict"], *(r for r in action_rows)])
+    atomic_write(out / "table1.md", lambda tmp: tmp.write_text("\n".join(lines) + "\n", encoding="utf-8"))
+
+    def write_table_csv(tmp: Path) -> None:
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
+            _write_table_csv(fh, rows, order)
+
+    def write_actions_csv(tmp: Path) -> None:
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
+            csv.writer(fh).writerows([ACTION_HEADER[:-1] + ["verdict"], *(r for r in action_rows)])
+
+    atomic_write(out / "table1.csv", write_table_csv)
+    atomic_write(out / "actions.csv", write_actions_csv)
     doc = {"rows": {k: rows[k] for k in order}, "seeds": seeds, "notes": notes, "action_references": references}
-    (out / "table1.json").write_text(json.dumps(doc, indent=2, default=str), encoding="utf-8")
+    # last: a run whose table1.json exists has every other file of the table whole beside it
+    text = json.dumps(doc, indent=2, default=str)
+    atomic_write(out / "table1.json", lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def _write_table_csv(fh: TextIO, rows: dict[str, dict[str, Any]], order: Sequence[str]) -> None:
+    """Table I's rows with their intervals, the paper's figures and each checkpoint's provenance."""
+    writer = csv.writer(fh)
+    writer.writerow(
+        ["model", "registry_name"]
+        + [f"{c}{s}" for c in COLUMNS for s in ("", "_low", "_high")]
+        + [f"paper_{c}" for c in COLUMNS]
+        + ["n_pairs", "n_samples", "checkpoint", "epoch", "weights_sha256", "train_seed"]
+    )
+    for label in order:
+        row, paper = rows[label], PAPER.get(rows[label]["registry_name"], {})
+        prov = row["provenance"]
+        writer.writerow(
+            [label, row["registry_name"]]
+            + [f"{v:.4f}" for c in COLUMNS for v in row[c]]
+            + [paper.get(c, "") for c in COLUMNS]
+            + [row["n_pairs"], row["n_samples"]]
+            + [prov["checkpoint_dir"], prov["epoch"], prov["weights_sha256"][:SHORT_HASH], prov.get("seed", "")]
+        )
 
 
 def _row_labels(models: dict[str, list[Path]], provs: dict[Path, CheckpointProvenance]) -> dict[str, tuple[str, Path]]:
