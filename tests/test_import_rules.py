@@ -303,3 +303,15 @@ def test_one_place_sets_the_gl_backend():
 def test_no_library_module_imports_an_entry_point() -> None:
     users = [m for m in _library_modules() if any(e in direct_imports(m) for e in ENTRY_MODULES)]
     assert users == []
+
+
+def test_the_cli_starts_without_torch() -> None:
+    """Every command pays for the CLI's top-level imports, `--help` and a typo's one-line error too: torch, numba
+    and the simulator load where a command's work starts, not when the parser is built."""
+    import subprocess
+    import sys
+
+    heavy = "('torch', 'numba', 'mujoco')"
+    probe = f"import sys, hybridnav.cli.main; print(','.join(m for m in {heavy} if m in sys.modules))"
+    loaded = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout.strip()
+    assert loaded == ""

@@ -15,12 +15,12 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from hybridnav.errors import HybridnavError
+from hybridnav.eval.closed_loop import EXECUTORS
 from hybridnav.eval.closed_loop.episode import run_task
 from hybridnav.eval.closed_loop.specs import EpisodeTask
 from hybridnav.workers import local_workers, spawn_pool, worker_threads
 
 OnResult = Callable[[EpisodeTask, dict[str, Any]], None]
-EXECUTORS = ("local", "ray")
 
 
 def _died(task: EpisodeTask, why: str) -> dict[str, Any]:

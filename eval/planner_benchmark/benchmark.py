@@ -23,6 +23,7 @@ import numpy as np
 
 from hybridnav.costmap import CostTransform, cost_from_true_cost
 from hybridnav.errors import HybridnavError
+from hybridnav.eval.planner_benchmark import DEFAULT_PLANNERS
 from hybridnav.eval.planner_benchmark.ompl_db import OUTCOME_NAMES, STATUS_NAMES, BenchmarkDB
 from hybridnav.eval.planner_benchmark.peak_memory import PeakRSS
 from hybridnav.eval.planner_benchmark.tables import write_tables
@@ -32,16 +33,6 @@ from hybridnav.planners.route_metrics import RouteEvaluator
 from hybridnav.progress import bar
 from hybridnav.registry import create, get
 from hybridnav.types import RasterMap
-
-DEFAULT_PLANNERS = [
-    "grid-astar",
-    "ompl-rrtstar",
-    "ompl-informed-rrtstar",
-    "ompl-bitstar",
-    "ompl-prmstar",
-    "ompl-fmtstar",
-    "ompl-rrtconnect",
-]
 
 
 @dataclass

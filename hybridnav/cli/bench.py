@@ -6,9 +6,8 @@ import argparse
 from pathlib import Path
 
 from hybridnav.cli.params import count, finite, positive
-from hybridnav.costmap import CostTransform
 from hybridnav.errors import HybridnavError
-from hybridnav.eval.planner_benchmark.benchmark import DEFAULT_PLANNERS, BenchmarkConfig, run_benchmark
+from hybridnav.eval.planner_benchmark import DEFAULT_PLANNERS
 from hybridnav.outputs import check_output_dir
 
 
@@ -25,6 +24,9 @@ def _budgets(text: str) -> list[float]:
 
 
 def run_planners(args: argparse.Namespace) -> int:
+    from hybridnav.costmap import CostTransform  # numba and the planners: not for every command's start
+    from hybridnav.eval.planner_benchmark.benchmark import BenchmarkConfig, run_benchmark
+
     check_output_dir(args.out)
     cfg = BenchmarkConfig(
         out=Path(args.out),

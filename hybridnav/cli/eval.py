@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 
 from hybridnav.cli.params import count_or_zero, finite, key_value
-from hybridnav.eval.closed_loop.executors import EXECUTORS
+from hybridnav.eval.closed_loop import EXECUTORS
 from hybridnav.outputs import check_output_dir
 
 
