@@ -97,6 +97,24 @@ def test_a_model_that_sees_no_progress_stays_at_its_node() -> None:
     assert (topomap.node, topomap.subgoal) == (1, 2) and not topomap.at_goal
 
 
+def test_arrival_close_stops_only_once_the_last_node_is_predicted_near() -> None:
+    """Localised to the last node from far short of it (a distance head whose error is near the node spacing),
+    "localised" stops the robot for good; "close" drives on until the model predicts the goal within the threshold."""
+    nodes = [torch.tensor(float(i)) for i in range(4)]
+    published = TopologicalMap(nodes, TopomapConfig(topomap_close_threshold=THRESHOLD))
+    close = TopologicalMap(nodes, TopomapConfig(topomap_close_threshold=THRESHOLD, topomap_arrival="close"))
+    for topomap in (published, close):
+        drive(topomap, 30.0)  # every node is far; the last is the least far
+    assert published.node == close.node == 3 and published.at_goal and not close.at_goal
+    drive(close, 2.6)  # 1.6 steps from the last node: under the threshold
+    assert close.node == 3 and close.node_distance == pytest.approx(1.6) and close.at_goal
+
+
+def test_an_unknown_arrival_rule_is_one_line_naming_the_key() -> None:
+    with pytest.raises(HybridnavError, match="key 'topomap_arrival' must be one of localised, close, got 'near'"):
+        TopomapConfig(topomap_arrival="near")
+
+
 # ------------------------------------------------------------------------------------------ the traversal
 def episode(world_seed: int = 3, seed: int = 1, dt_s: float = 1.0) -> tuple:
     world = fakes.FakeWorld(size_m=40.0, world_seed=world_seed)

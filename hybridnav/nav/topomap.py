@@ -7,7 +7,10 @@ what it would do to reach that image; the node it predicts the smallest temporal
 is. If that distance is under the close threshold the robot is as good as there, and the subgoal is the next
 node; otherwise the localised node itself. The subgoal's candidates go on to the selector and the tracker.
 Localising to the last node means the model believes it is at the goal, and the robot stops there, as
-visualnav's controller does on `reached_goal`.
+visualnav's controller does on `reached_goal` (`topomap_arrival = "localised"`). A distance head whose error is
+near the node spacing localises to the last node from several nodes short of it, and stops there for good;
+`topomap_arrival = "close"` also asks that the predicted distance to the last node be under the close threshold,
+the rule by which navigate.py counts every other node reached.
 
 Nothing here knows one model from another: any local planner that takes a goal image (`propose` with
 `DecisionInput.goal`) and predicts a temporal distance (`Candidates.distance`) navigates this way. A planner whose
@@ -23,8 +26,11 @@ from typing import Annotated, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from hybridnav.errors import HybridnavError
 from hybridnav.schema import NonNegative, Range, checked
 from hybridnav.types import Candidates, DecisionInput
+
+ARRIVAL_RULES = ("localised", "close")
 
 
 @checked
@@ -36,6 +42,16 @@ class TopomapConfig:
     topomap_close_threshold: NonNegative = 3.0
     """Topological map: a predicted temporal distance (steps of 0.25 s) under which the localised node counts as
     reached and the next node becomes the subgoal, navigate.py's --close-threshold (docs/facts.md)."""
+    topomap_arrival: str = "localised"
+    """Topological map: when the robot stops at the goal. "localised": once localised to the last node, as
+    navigate.py's reached_goal; "close": once localised to it with a predicted distance under the close
+    threshold (docs/plugins.md, "On a topological map")."""
+
+    def __post_init__(self) -> None:
+        if self.topomap_arrival not in ARRIVAL_RULES:
+            raise HybridnavError(
+                f"key 'topomap_arrival' must be one of {', '.join(ARRIVAL_RULES)}, got {self.topomap_arrival!r}"
+            )
 
 
 @runtime_checkable
@@ -77,6 +93,7 @@ class TopologicalMap:
         self.nodes, self.config = list(nodes), config
         self.node = 0  # the last localised node; an episode starts at the traversal's start
         self.subgoal = 0
+        self.node_distance = float("inf")  # the model's distance to the localised node at the last decision
         self.localised: list[tuple[float, int]] = []  # (robot clock, localised node) per decision, for the record
 
     @property
@@ -85,8 +102,11 @@ class TopologicalMap:
 
     @property
     def at_goal(self) -> bool:
-        """The model believes the robot is at the goal (localised to the last node)."""
-        return self.node == self.last
+        """The model believes the robot is at the goal: localised to the last node (and, with arrival "close",
+        nearer to it than the close threshold)."""
+        if self.node != self.last:
+            return False
+        return self.config.topomap_arrival == "localised" or self.node_distance < self.config.topomap_close_threshold
 
     def window(self) -> range:
         """The nodes localisation looks at: radius behind the last localised node to radius + 1 ahead."""
@@ -111,5 +131,6 @@ class TopologicalMap:
         else:
             proposals, distances = [], [distance(d) for d in asks]
         self.node, self.subgoal = localise(distances, window.start, self.node, self.config.topomap_close_threshold)
+        self.node_distance = float(distances[self.node - window.start])
         self.localised.append((decision.scene.time if decision.scene is not None else float("nan"), self.node))
         return proposals[self.subgoal - window.start] if proposals else propose(asks[self.subgoal - window.start])
