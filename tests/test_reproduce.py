@@ -4,12 +4,36 @@ import json
 import sqlite3
 import subprocess
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
 
 from hybridnav.eval.closed_loop.experiment import parse_experiment
 from hybridnav.reproduce.plans import PLANS, experiment_with_checkpoints
+
+
+@dataclass
+class DryRun:
+    """What `reproduce` asked for with its steps, sweeps and report stubbed out: each step's argv, each sweep's
+    store."""
+
+    issued: list[list[str]] = field(default_factory=list)
+    stores: list[Path] = field(default_factory=list)
+
+
+@pytest.fixture
+def dry_run(monkeypatch: pytest.MonkeyPatch) -> DryRun:
+    import hybridnav.eval.closed_loop.sweep as sweep
+    import hybridnav.eval.report as report
+    import hybridnav.reproduce.pipeline as reproduce
+
+    run = DryRun()
+    summary = {"ran": 0, "ok": 0, "failed": 0, "skipped": 0, "total": 0, "episodes_per_min": 0, "failed_in_store": 0}
+    monkeypatch.setattr(reproduce, "run_step", lambda step: run.issued.append(step.argv))
+    monkeypatch.setattr(sweep, "run_sweep", lambda experiment, store, *a: run.stores.append(store) or summary)
+    monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")
+    return run
 
 
 @pytest.mark.parametrize("plan", sorted(PLANS))
@@ -40,29 +64,11 @@ def test_quick_plan_experiment_validates_once_checkpoints_exist(tmp_path):
     assert {a.name for a in experiment.agents} == {"ViKiNG", "GNM", "GNM (topological map)", "LBPM", "LBPM+GBPM"}
 
 
-def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all(tmp_path, monkeypatch):
+def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all(tmp_path, dry_run):
     """The commands `--train-seeds 3` issues (the sub-commands themselves are tested on their own)."""
-    import hybridnav.eval.closed_loop.sweep as sweep
-    import hybridnav.eval.report as report
-    import hybridnav.reproduce.pipeline as reproduce
     from hybridnav.cli.main import main
 
-    issued: list[list[str]] = []
-    monkeypatch.setattr(reproduce, "run_step", lambda step: issued.append(step.argv))
-    monkeypatch.setattr(
-        sweep,
-        "run_sweep",
-        lambda *a: {
-            "ran": 0,
-            "ok": 0,
-            "failed": 0,
-            "skipped": 0,
-            "total": 0,
-            "episodes_per_min": 0,
-            "failed_in_store": 0,
-        },
-    )
-    monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")
+    issued = dry_run.issued
     out = tmp_path / "r"
     assert main(["reproduce", "--quick", "--out", str(out), "--seed", "4", "--train-seeds", "3"]) == 0
     trained = [(a[1], a[a.index("--seed") + 1], a[a.index("--out") + 1]) for a in issued if a[0] == "train"]
@@ -85,21 +91,13 @@ def test_train_seeds_train_each_local_model_per_seed_and_table_i_scores_them_all
     assert fused["global_model"]["checkpoint"] == str(out / "gbpm")  # trained once
 
 
-def test_extended_trains_vint_and_nomad_after_the_plan_and_adds_their_agents(tmp_path, monkeypatch):
+def test_extended_trains_vint_and_nomad_after_the_plan_and_adds_their_agents(tmp_path, dry_run):
     """`--extended` on a finished plan: the plan's stages keep their times, ViNT and NoMaD train into OUT/vint
     and OUT/nomad, Table I scores all five, and the closed loop gains their agents in the same store."""
-    import hybridnav.eval.closed_loop.sweep as sweep
-    import hybridnav.eval.report as report
-    import hybridnav.reproduce.pipeline as reproduce
     from hybridnav.cli.main import main
     from hybridnav.config import load_toml
 
-    issued: list[list[str]] = []
-    stores: list[Path] = []
-    monkeypatch.setattr(reproduce, "run_step", lambda step: issued.append(step.argv))
-    summary = {"ran": 0, "ok": 0, "failed": 0, "skipped": 0, "total": 0, "episodes_per_min": 0, "failed_in_store": 0}
-    monkeypatch.setattr(sweep, "run_sweep", lambda experiment, store, *a: stores.append(store) or summary)
-    monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")
+    issued, stores = dry_run.issued, dry_run.stores
     out = tmp_path / "r"
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     plan_stages = json.loads((out / "reproduce.json").read_text())["stages"]
@@ -121,21 +119,14 @@ def test_extended_trains_vint_and_nomad_after_the_plan_and_adds_their_agents(tmp
     assert agents["ViNT"]["goal_image"] and "LBPM+GBPM" in agents
 
 
-def test_the_ship_plan_trains_every_model_on_the_curves_worlds_with_its_own_epochs(tmp_path, monkeypatch):
+def test_the_ship_plan_trains_every_model_on_the_curves_worlds_with_its_own_epochs(tmp_path, dry_run):
     """`--plan ship`: the cpu plan's recipe on SHIP_WORLDS worlds, ViNT and NoMaD without --extended, the data
     recorded by the plan's workers, and the ship profile: the cpu profile's models with fewer, longer epochs."""
-    import hybridnav.eval.closed_loop.sweep as sweep
-    import hybridnav.eval.report as report
-    import hybridnav.reproduce.pipeline as reproduce
     from hybridnav.cli.main import main
     from hybridnav.reproduce.plans import SHIP_WORLDS
     from hybridnav.train.profiles import get_profile
 
-    issued: list[list[str]] = []
-    monkeypatch.setattr(reproduce, "run_step", lambda step: issued.append(step.argv))
-    summary = {"ran": 0, "ok": 0, "failed": 0, "skipped": 0, "total": 0, "episodes_per_min": 0, "failed_in_store": 0}
-    monkeypatch.setattr(sweep, "run_sweep", lambda *a: summary)
-    monkeypatch.setattr(report, "write_report", lambda store, out: out / "report.md")
+    issued = dry_run.issued
     out = tmp_path / "ship"
     assert main(["reproduce", "--plan", "ship", "--out", str(out), "--workers", "2"]) == 0
     data = next(a for a in issued if a[:2] == ["data", "generate"])
