@@ -50,7 +50,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     c.set_defaults(func=run_check)
     e = verbs.add_parser("export", help="replace the shipped set with a finished cpu-plan run's chosen checkpoints")
-    e.add_argument("--run", required=True, help="the --out of `hybridnav reproduce --plan cpu [--extended]`")
+    e.add_argument(
+        "--run", required=True, help="the --out of `hybridnav reproduce --plan ship` (or `--plan cpu --extended`)"
+    )
     e.add_argument("--fp32", action="store_true", help="store fp32 weights (default fp16: half the size)")
     e.add_argument(
         "--only",
