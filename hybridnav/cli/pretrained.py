@@ -49,7 +49,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="also regenerate the check set (about a minute) and compare far/close with the recorded interval",
     )
     c.set_defaults(func=run_check)
-    e = verbs.add_parser("export", help="replace the shipped set with a finished cpu-plan run's chosen checkpoints")
+    e = verbs.add_parser(
+        "export", help="replace the shipped set with a finished ship (or cpu) plan run's chosen checkpoints"
+    )
     e.add_argument(
         "--run", required=True, help="the --out of `hybridnav reproduce --plan ship` (or `--plan cpu --extended`)"
     )
