@@ -8,10 +8,11 @@ later reading goes through `atomic_write`: readers see the old file or the whole
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,16 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def write_csv_rows(path: str | Path, rows: Iterable[Sequence[Any]]) -> None:
+    """`rows` (the header first) as CSV at `path`, atomically."""
+
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
+            csv.writer(fh).writerows(rows)
+
+    atomic_write(path, write)
 
 
 def write_json(path: str | Path, payload: Any, *, sort_keys: bool = True, newline: bool = False) -> None:

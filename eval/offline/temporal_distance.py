@@ -26,11 +26,10 @@ published figures.
 
 from __future__ import annotations
 
-import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 import torch
@@ -52,7 +51,7 @@ from hybridnav.eval.provenance import (
 from hybridnav.eval.stats import bootstrap_ci
 from hybridnav.eval.table import fmt_interval, markdown_table
 from hybridnav.interfaces import require_learned
-from hybridnav.io import atomic_write
+from hybridnav.io import atomic_write, write_csv_rows
 from hybridnav.pretrained import seen_worlds, world_of
 from hybridnav.registry import names
 from hybridnav.train.action_scores import action_samples, reference_figures, score_actions
@@ -210,41 +209,34 @@ def write_tables(
     ]
     atomic_write(out / "table1.md", lambda tmp: tmp.write_text("\n".join(lines) + "\n", encoding="utf-8"))
 
-    def write_table_csv(tmp: Path) -> None:
-        with tmp.open("w", newline="", encoding="utf-8") as fh:
-            _write_table_csv(fh, rows, order)
-
-    def write_actions_csv(tmp: Path) -> None:
-        with tmp.open("w", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerows([ACTION_HEADER[:-1] + ["verdict"], *(r for r in action_rows)])
-
-    atomic_write(out / "table1.csv", write_table_csv)
-    atomic_write(out / "actions.csv", write_actions_csv)
+    write_csv_rows(out / "table1.csv", _table_csv_rows(rows, order))
+    write_csv_rows(out / "actions.csv", [ACTION_HEADER[:-1] + ["verdict"], *action_rows])
     doc = {"rows": {k: rows[k] for k in order}, "seeds": seeds, "notes": notes, "action_references": references}
     # last: a run whose table1.json exists has every other file of the table whole beside it
     text = json.dumps(doc, indent=2, default=str)
     atomic_write(out / "table1.json", lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
-def _write_table_csv(fh: TextIO, rows: dict[str, dict[str, Any]], order: Sequence[str]) -> None:
-    """Table I's rows with their intervals, the paper's figures and each checkpoint's provenance."""
-    writer = csv.writer(fh)
-    writer.writerow(
+def _table_csv_rows(rows: dict[str, dict[str, Any]], order: Sequence[str]) -> list[list[Any]]:
+    """Table I's rows with their intervals, the paper's figures and each checkpoint's provenance, header first."""
+    header = (
         ["model", "registry_name"]
         + [f"{c}{s}" for c in COLUMNS for s in ("", "_low", "_high")]
         + [f"paper_{c}" for c in COLUMNS]
         + ["n_pairs", "n_samples", "checkpoint", "epoch", "weights_sha256", "train_seed"]
     )
+    out: list[list[Any]] = [header]
     for label in order:
         row, paper = rows[label], PAPER.get(rows[label]["registry_name"], {})
         prov = row["provenance"]
-        writer.writerow(
+        out.append(
             [label, row["registry_name"]]
             + [f"{v:.4f}" for c in COLUMNS for v in row[c]]
             + [paper.get(c, "") for c in COLUMNS]
             + [row["n_pairs"], row["n_samples"]]
             + [prov["checkpoint_dir"], prov["epoch"], prov["weights_sha256"][:SHORT_HASH], prov.get("seed", "")]
         )
+    return out
 
 
 def _row_labels(models: dict[str, list[Path]], provs: dict[Path, CheckpointProvenance]) -> dict[str, tuple[str, Path]]:

@@ -8,13 +8,12 @@ history each epoch, so a resumed run writes exactly what an uninterrupted one wo
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from hybridnav.io import atomic_write
+from hybridnav.io import atomic_write, write_csv_rows
 
 CSV_NAME, PNG_NAME, RRD_NAME = "curves.csv", "curves.png", "curves.rrd"
 # Per-epoch metrics that are not losses: shares in [0, 1] and errors in their own units, each in a panel.
@@ -57,16 +56,10 @@ def write_curves(
 
 
 def _write_csv(path: Path, history: Sequence[dict[str, Any]], keys: list[str], chosen_epoch: int | None) -> None:
-    def write(tmp: Path) -> None:
-        with tmp.open("w", newline="", encoding="utf-8") as f:
-            writer = csv.writer(f)
-            writer.writerow(["epoch", "chosen", *keys])
-            for row in history:
-                writer.writerow(
-                    [row.get("epoch"), int(row.get("epoch") == chosen_epoch), *(row.get(k, "") for k in keys)]
-                )
-
-    atomic_write(path, write)
+    rows = [
+        [row.get("epoch"), int(row.get("epoch") == chosen_epoch), *(row.get(k, "") for k in keys)] for row in history
+    ]
+    write_csv_rows(path, [["epoch", "chosen", *keys], *rows])
 
 
 def _write_png(
